@@ -1,0 +1,116 @@
+"""``fume-emulator run``: play a drive cycle through the vehicle plant onto a J1939 bus."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+
+from fume_hil.errors import InputError
+from fume_hil.streams import StreamPublisher, add_zenoh_arguments, open_session_from_args
+from fume_hil.viz import RerunLog, add_rerun_arguments
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("run", help="run the emulator", description=__doc__)
+    parser.add_argument("--vehicle", default="lmtv", help="vehicle profile name or .toml path (default lmtv)")
+    parser.add_argument("--cycle", default="hhddt_transient", help="drive cycle name or .csv path")
+    parser.add_argument("--route", help="take the road grade (by distance) from this cycle instead")
+    parser.add_argument("--route-start-m", type=float, default=0.0, help="start this far into the route")
+    parser.add_argument("--payload-kg", type=float, default=1500.0)
+    parser.add_argument("--bus", help="bus spec (default: socketcan:vcan0 if present, else udp_multicast)")
+    parser.add_argument("--bus-profile", help="bus profile name or .toml path (default: the vehicle's)")
+    parser.add_argument("--plant", default="builtin", help="plant: builtin, or fmu:PATH (default builtin)")
+    parser.add_argument("--seed", type=int, default=7)
+    parser.add_argument("--duration", type=float, help="stop after this many simulated seconds")
+    parser.add_argument(
+        "--afap", action="store_true", help="as fast as possible, into --record (no live bus)"
+    )
+    parser.add_argument("--record", type=Path, help="write the bus to a log (.blf, .asc, .log, .csv, .mf4)")
+    parser.add_argument("--truth", type=Path, help="write the truth stream to a JSON Lines file")
+    parser.add_argument("--vehicle-id", help="zenoh vehicle id (default: the profile's id)")
+    parser.add_argument("--quiet", action="store_true", help="no progress output")
+    add_zenoh_arguments(parser)
+    add_rerun_arguments(parser)
+    parser.set_defaults(func=run)
+
+
+def _check(args: argparse.Namespace) -> None:
+    if args.afap and args.record is None:
+        raise InputError(
+            "--afap", "needs --record FILE: an as-fast-as-possible run only makes sense into a log"
+        )
+    if args.payload_kg < 0:
+        raise InputError("--payload-kg", f"{args.payload_kg} is negative")
+    if args.duration is not None and args.duration <= 0:
+        raise InputError("--duration", f"{args.duration} is not positive")
+
+
+def run(args: argparse.Namespace) -> int:
+    from bus_profiles import load_bus_profile
+    from emulator.cycles import load_cycle
+    from emulator.plant import open_plant
+    from emulator.runner import Emulation, RunSettings
+    from emulator.sinks import FrameSink, TruthSink, open_log_writer
+    from emulator.vehicles import ProfileError, load_vehicle
+    from fume_hil.bus import open_bus
+
+    _check(args)
+    try:
+        vehicle = load_vehicle(args.vehicle)
+    except ProfileError as err:
+        raise InputError("--vehicle", str(err)) from None
+    if args.payload_kg > vehicle.payload_max_kg:
+        raise InputError(
+            "--payload-kg", f"{args.payload_kg:g} exceeds {vehicle.id}'s {vehicle.payload_max_kg:g} kg"
+        )
+    cycle = load_cycle(args.cycle)
+    if args.route:
+        cycle = cycle.with_route(load_cycle(args.route), args.route_start_m)
+    bus_profile = load_bus_profile(args.bus_profile or vehicle.id)
+    settings = RunSettings(vehicle, bus_profile, cycle, args.payload_kg, args.seed, duration_s=args.duration)
+    vehicle_id = args.vehicle_id or vehicle.id
+
+    # Open everything that can fail on bad input before anything is written.
+    try:
+        log = open_log_writer(args.record) if args.record else None
+    except ValueError as err:
+        raise InputError("--record", str(err)) from None
+    bus = None if args.afap else open_bus(args.bus)
+    session = open_session_from_args(args)
+    frames = FrameSink(bus, log)
+    truth = TruthSink(
+        StreamPublisher(vehicle_id, "truth", session, args.truth),
+        RerunLog.from_args(args, "fume_emulator", recording_id=f"{vehicle_id}-{args.seed}"),
+        wall_clock=not args.afap,
+    )
+    signal.signal(signal.SIGTERM, _raise_interrupt)
+    if not args.quiet:
+        where = f"log {args.record}" if args.afap else f"bus {bus.channel_info}"
+        print(
+            f"emulating {vehicle.name} ({settings.mass_kg:.0f} kg) on {cycle.name} "
+            f"({settings.end_s:.0f} s) → {where}",
+            file=sys.stderr,
+        )
+    try:
+        with open_plant(args.plant) as plant:
+            emulation = Emulation(settings, plant)
+            progress = None if args.quiet or not args.afap else _progress
+            summary = emulation.run(frames, truth, realtime=not args.afap, progress=progress)
+    finally:
+        frames.close()
+        truth.close()
+        if session is not None:
+            session.close()
+    if not args.quiet:
+        print(summary.describe(bus_profile.bitrate), file=sys.stderr)
+    return 0
+
+
+def _raise_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def _progress(t: float, end: float) -> None:
+    print(f"  {100 * t / end:5.1f} %  t = {t:7.1f} s", file=sys.stderr, flush=True)

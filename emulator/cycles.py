@@ -1,0 +1,117 @@
+"""Drive cycles: a speed trace against time, and a road grade profile against distance."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from fume_hil.errors import InputError
+
+COLUMNS = ("time_s", "speed_mps", "grade")
+MAX_GRADE = 0.6  # 31°: steeper than any road a wheeled truck drives
+
+
+@dataclass(frozen=True)
+class DriveCycle:
+    name: str
+    time_s: np.ndarray
+    speed_mps: np.ndarray
+    grade: np.ndarray  # at each time sample of the original trace
+    distance_m: np.ndarray  # the trace's own distance at each time sample
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.time_s[-1])
+
+    def speed_at(self, t: float) -> float:
+        return float(np.interp(t, self.time_s, self.speed_mps))
+
+    def grade_at_distance(self, distance_m: float) -> float:
+        return float(np.interp(distance_m, self.distance_m, self.grade))
+
+    def with_route(self, route: DriveCycle, start_m: float = 0.0) -> DriveCycle:
+        """This speed trace on another cycle's road, starting ``start_m`` into it: the grade comes from
+        ``route`` by distance (held at its last value past the route's end)."""
+        if not 0.0 <= start_m < route.distance_m[-1]:
+            raise InputError(
+                "route start",
+                f"{start_m:g} m is outside route {route.name!r} (0..{route.distance_m[-1]:.0f} m)",
+            )
+        grade = np.interp(self.distance_m + start_m, route.distance_m, route.grade)
+        name = f"{self.name}@{route.name}" + (f"+{start_m:g}m" if start_m else "")
+        return DriveCycle(name, self.time_s, self.speed_mps, grade, self.distance_m)
+
+
+def builtin_cycles() -> list[str]:
+    return sorted(
+        entry.name[:-4] for entry in resources.files("drive_cycles").iterdir() if entry.name.endswith(".csv")
+    )
+
+
+def load_cycle(name_or_path: str) -> DriveCycle:
+    """A shipped cycle by name (``hhddt_transient``) or a CSV file by path; errors name file and line."""
+    path = Path(name_or_path)
+    if path.suffix.lower() == ".csv":
+        try:
+            text = path.read_text(encoding="utf-8-sig")
+        except OSError as err:
+            raise InputError(str(path), f"cannot read drive cycle ({err.strerror})") from None
+        return parse_cycle(text, str(path), path.stem)
+    entry = resources.files("drive_cycles").joinpath(f"{name_or_path}.csv")
+    if not entry.is_file():
+        known = ", ".join(builtin_cycles())
+        raise InputError(
+            f"drive cycle {name_or_path!r}", f"no such cycle (shipped: {known}; or give a .csv path)"
+        )
+    return parse_cycle(
+        entry.read_text(encoding="utf-8-sig"), f"drive_cycles/{name_or_path}.csv", name_or_path
+    )
+
+
+def parse_cycle(text: str, source: str, name: str) -> DriveCycle:
+    reader = csv.reader(io.StringIO(text))
+    header = next(reader, None)
+    if header is None:
+        raise InputError(source, "empty file")
+    header = [column.strip() for column in header]
+    missing = [column for column in COLUMNS if column not in header]
+    if missing:
+        raise InputError(f"{source}:1", f"missing column(s) {', '.join(missing)} (need {','.join(COLUMNS)})")
+    index = [header.index(column) for column in COLUMNS]
+    rows: list[tuple[float, float, float]] = []
+    for line_number, row in enumerate(reader, 2):
+        if not row or all(not cell.strip() for cell in row):
+            continue
+        values = []
+        for column, i in zip(COLUMNS, index, strict=True):
+            cell = row[i].strip() if i < len(row) else ""
+            try:
+                value = float(cell)
+            except ValueError:
+                raise InputError(f"{source}:{line_number}", f"{column} {cell!r} is not a number") from None
+            if not math.isfinite(value):
+                raise InputError(f"{source}:{line_number}", f"{column} is {cell}")
+            values.append(value)
+        t, v, g = values
+        if v < 0:
+            raise InputError(f"{source}:{line_number}", f"speed_mps {v} is negative")
+        if abs(g) > MAX_GRADE:
+            raise InputError(f"{source}:{line_number}", f"grade {g} is beyond ±{MAX_GRADE} (rise over run)")
+        if rows and t <= rows[-1][0]:
+            raise InputError(
+                f"{source}:{line_number}", f"time_s {t} does not increase (previous {rows[-1][0]})"
+            )
+        rows.append((t, v, g))
+    if len(rows) < 2:
+        raise InputError(source, f"needs at least 2 samples, has {len(rows)}")
+    data = np.array(rows)
+    time_s = data[:, 0] - data[0, 0]
+    speed = data[:, 1]
+    distance = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(time_s))])
+    return DriveCycle(name, time_s, speed, data[:, 2], distance)

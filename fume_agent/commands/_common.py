@@ -1,0 +1,75 @@
+"""Options and plumbing shared by ``fume-agent run`` and ``fume-agent replay``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Iterable
+from pathlib import Path
+
+import can
+
+from fume_agent.decoder import J1939Decoder
+from fume_agent.outputs import EstimateSink
+from fume_agent.pipeline import AgentConfig, Pipeline
+from fume_hil.streams import StreamPublisher, add_zenoh_arguments, open_session_from_args
+from fume_hil.viz import RerunLog, add_rerun_arguments
+
+
+def add_common_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--vehicle-id", default="lmtv", help="zenoh vehicle id (default lmtv)")
+    parser.add_argument("--estimates", type=Path, help="write estimates to a JSON Lines file")
+    parser.add_argument("--driveline-efficiency", type=float, default=AgentConfig.driveline_efficiency)
+    parser.add_argument("--prior-mass-kg", type=float, default=AgentConfig.prior_mass_kg)
+    parser.add_argument("--quiet", action="store_true")
+    add_zenoh_arguments(parser)
+    add_rerun_arguments(parser)
+
+
+class AgentRun:
+    """Decoder → pipeline → sinks, with the zenoh session and files opened and closed in one place."""
+
+    def __init__(self, args: argparse.Namespace, recording_id: str) -> None:
+        self.session = open_session_from_args(args)
+        self.sink = EstimateSink(
+            StreamPublisher(args.vehicle_id, "estimate", self.session, args.estimates),
+            RerunLog.from_args(args, "fume_agent", recording_id=recording_id),
+        )
+        self.decoder = J1939Decoder()
+        config = AgentConfig(args.driveline_efficiency, args.prior_mass_kg)
+        self.pipeline = Pipeline(self.sink, config)
+        self.quiet = args.quiet
+
+    def consume(self, frames: Iterable[can.Message | None]) -> None:
+        decoder, pipeline = self.decoder, self.pipeline
+        for frame in frames:
+            if frame is None:
+                continue
+            group = decoder.feed(frame)
+            if group is not None:
+                pipeline.on_group(group)
+
+    def close(self) -> None:
+        self.pipeline.finish()
+        self.sink.close()
+        if self.session is not None:
+            self.session.close()
+        if not self.quiet:
+            print(self.describe(), file=sys.stderr)
+
+    def describe(self) -> str:
+        counts = self.decoder.report()
+        latest = self.sink.latest
+        lines = [
+            f"frames {counts.get('frames', 0)}, decoded {counts.get('decoded', 0)}, "
+            f"malformed {self.decoder.malformed()}, samples {self.pipeline.samples} "
+            f"(accepted for mass {self.pipeline.accepted})",
+            "counters: " + ", ".join(f"{k}={v}" for k, v in counts.items()),
+        ]
+        if "mass_kg" in latest:
+            mass = latest["mass_kg"]
+            low, high = mass.ci95 or (float("nan"), float("nan"))
+            lines.append(
+                f"mass {mass.value:.0f} kg (95 % {low:.0f}..{high:.0f}), g {latest['g_mps2'].value:.2f} m/s²"
+            )
+        return "\n".join(lines)

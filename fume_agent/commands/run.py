@@ -1,0 +1,39 @@
+"""``fume-agent run``: listen to a live bus (listen-only) and publish estimates."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import threading
+import time
+
+from fume_agent.bus_input import live_frames
+from fume_agent.commands._common import AgentRun, add_common_arguments
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("run", help="run on a live bus", description=__doc__)
+    parser.add_argument("--bus", help="bus spec (default: socketcan:vcan0 if present, else udp_multicast)")
+    parser.add_argument("--duration", type=float, help="stop after this many seconds of wall time")
+    add_common_arguments(parser)
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    stop = threading.Event()
+
+    def request_stop(signum: int, frame: object) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGTERM, request_stop)
+    signal.signal(signal.SIGINT, request_stop)
+    if args.duration is not None:
+        timer = threading.Timer(args.duration, stop.set)
+        timer.daemon = True
+        timer.start()
+    agent = AgentRun(args, recording_id=f"{args.vehicle_id}-live-{int(time.time())}")
+    try:
+        agent.consume(live_frames(args.bus, stop))
+    finally:
+        agent.close()
+    return 0

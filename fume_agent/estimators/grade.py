@@ -1,0 +1,104 @@
+"""Road grade from a longitudinal accelerometer and vehicle speed.
+
+A chassis accelerometer measures specific force, a_s = dv/dt + g·sin(α). A two-state Kalman filter
+integrates it into speed, v̇ = a_s − b, and corrects with the wheel-based speed; the correction
+lands in b = g·sin(α), modelled as a random walk because the road changes slowly. Transients
+(shifts, pedal steps) are in both the accelerometer and the speed, so they cancel instead of
+leaking into the grade as they would with any differentiator.
+
+The filter's b lags the road by a time constant set by the noise levels; read at ``t + lag`` it
+approximates a fixed-lag smoother's estimate at ``t`` (see :data:`SMOOTHING_LAG_S`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+G = 9.80665
+ACCEL_NOISE = 0.1  # m/s², accelerometer noise + vibration + 0.1 m/s² quantization (per sample, 100 Hz)
+SPEED_NOISE = 0.03  # m/s, wheel speed noise and quantization
+GRADE_RATE = 0.02  # m/s² per √s: how fast g·sin(α) wanders (≈ 0.2 % grade per √s)
+SMOOTHING_LAG_S = 1.0
+
+
+@dataclass(frozen=True)
+class GradeFilterState:
+    x: np.ndarray  # [v (m/s), b = g·sin α (m/s²)]
+    p: np.ndarray  # 2×2 covariance
+    t: float  # time of x
+    started: bool
+
+
+def grade_filter_init() -> GradeFilterState:
+    return GradeFilterState(np.zeros(2), np.diag([1.0, 1.0]), -math.inf, False)
+
+
+def grade_filter_update(
+    t: ArrayLike, value: ArrayLike, is_speed: ArrayLike, state: GradeFilterState
+) -> tuple[np.ndarray, np.ndarray, GradeFilterState]:
+    """Run time-ordered samples, each an accelerometer reading (m/s²) or a speed (m/s).
+
+    Accelerometer samples propagate the state to their time; speed samples correct it. Returns
+    the sample times and the grade (rise over run) after each sample, and the new state.
+    Samples older than the state are skipped.
+    """
+    times = np.atleast_1d(np.asarray(t, float))
+    values = np.atleast_1d(np.asarray(value, float))
+    speeds = np.atleast_1d(np.asarray(is_speed, bool))
+    x0, x1 = float(state.x[0]), float(state.x[1])
+    p00, p01, p11 = float(state.p[0, 0]), float(state.p[0, 1]), float(state.p[1, 1])
+    t_state, started = state.t, state.started
+    last_accel = 0.0
+    out = np.full(times.size, np.nan)
+    q_accel, q_grade, r_speed = ACCEL_NOISE**2, GRADE_RATE**2, SPEED_NOISE**2
+    for i in range(times.size):
+        ti, vi = times[i], values[i]
+        if ti < t_state:
+            continue
+        if speeds[i]:
+            if not started:
+                x0, t_state, started = vi, ti, True
+            else:
+                # Propagate to the speed sample's time with the last accelerometer reading, then correct.
+                dt = ti - t_state
+                x0, p00, p01, p11 = _predict(x0, x1, p00, p01, p11, last_accel, dt, q_accel, q_grade)
+                t_state = ti
+                s = p00 + r_speed
+                k0, k1 = p00 / s, p01 / s
+                innovation = vi - x0
+                x0 += k0 * innovation
+                x1 += k1 * innovation
+                p00, p01, p11 = (1 - k0) * p00, (1 - k0) * p01, p11 - k1 * p01
+        else:
+            last_accel = vi
+            if started:
+                dt = ti - t_state
+                x0, p00, p01, p11 = _predict(x0, x1, p00, p01, p11, vi, dt, q_accel, q_grade)
+                t_state = ti
+        out[i] = math.tan(math.asin(max(-0.95, min(0.95, x1 / G)))) if started else math.nan
+    new_state = GradeFilterState(np.array([x0, x1]), np.array([[p00, p01], [p01, p11]]), t_state, started)
+    return times, out, new_state
+
+
+def _predict(
+    v: float,
+    b: float,
+    p00: float,
+    p01: float,
+    p11: float,
+    accel: float,
+    dt: float,
+    q_accel: float,
+    q_grade: float,
+) -> tuple[float, float, float, float]:
+    """x ← F x + B a with F = [[1, −dt], [0, 1]]; P ← F P Fᵀ + Q. Returns v and the new P entries."""
+    # Accelerometer noise enters speed as a per-sample variance scaled by dt² (samples are 10 ms apart).
+    v += (accel - b) * dt
+    p00_new = p00 - 2 * dt * p01 + dt * dt * p11 + q_accel * dt * dt
+    p01_new = p01 - dt * p11
+    p11_new = p11 + q_grade * dt
+    return v, p00_new, p01_new, p11_new

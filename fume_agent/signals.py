@@ -1,0 +1,92 @@
+"""Time-indexed history of decoded signals, for lookups at the (lagged) instants the estimators work on."""
+
+from __future__ import annotations
+
+import bisect
+import math
+
+
+class History:
+    """Samples of one signal in time order; keeps ``span_s`` of history behind the newest sample.
+
+    Out-of-order samples (a recording stitched from two loggers, say) are dropped and counted.
+    """
+
+    def __init__(self, span_s: float = 30.0) -> None:
+        self.span_s = span_s
+        self.times: list[float] = []
+        self.values: list[float] = []
+        self.out_of_order = 0
+        self._start = 0
+
+    def append(self, t: float, value: float) -> None:
+        if self.times and t < self.times[-1]:
+            self.out_of_order += 1
+            return
+        self.times.append(t)
+        self.values.append(value)
+        # Trim in blocks so appends stay O(1) amortised.
+        if len(self.times) > 4096 and t - self.times[2048] > self.span_s:
+            del self.times[:2048]
+            del self.values[:2048]
+
+    @property
+    def newest_time(self) -> float:
+        return self.times[-1] if self.times else -math.inf
+
+    def at(self, t: float) -> float | None:
+        """The latest value at or before ``t`` (sample-and-hold), or None if there is none."""
+        i = bisect.bisect_right(self.times, t)
+        return self.values[i - 1] if i else None
+
+    def mean(self, t0: float, t1: float) -> float | None:
+        """Mean of the samples in [t0, t1], or None when there are none."""
+        i = bisect.bisect_left(self.times, t0)
+        j = bisect.bisect_right(self.times, t1)
+        if j <= i:
+            return None
+        return math.fsum(self.values[i:j]) / (j - i)
+
+    def any_above(self, t0: float, t1: float, threshold: float) -> bool:
+        """Whether any sample in [t0, t1], or the one held at t0, exceeds ``threshold``."""
+        i = max(bisect.bisect_left(self.times, t0) - 1, 0)
+        j = bisect.bisect_right(self.times, t1)
+        return any(value > threshold for value in self.values[i:j])
+
+
+class FrictionCurve:
+    """Engine friction (percent of reference torque) as a smooth function of engine speed.
+
+    EEC3 reports nominal friction in whole percent four times a second: at the wheels of a low gear
+    one percent is several hundred newtons, so the raw value would put steps into the tractive force.
+    A quadratic fit over recent (speed, friction) pairs recovers the curve between the steps.
+    """
+
+    def __init__(self, keep: int = 400, min_points: int = 20, min_spread_rpm: float = 300.0) -> None:
+        self.keep = keep
+        self.min_points = min_points
+        self.min_spread_rpm = min_spread_rpm
+        self._rpm: list[float] = []
+        self._pct: list[float] = []
+        self._coefficients: tuple[float, ...] | None = None
+
+    def add(self, rpm: float, pct: float) -> None:
+        self._rpm.append(rpm)
+        self._pct.append(pct)
+        if len(self._rpm) > self.keep:
+            del self._rpm[0], self._pct[0]
+        if len(self._rpm) >= self.min_points and max(self._rpm) - min(self._rpm) >= self.min_spread_rpm:
+            import numpy as np
+
+            self._coefficients = tuple(np.polyfit(self._rpm, self._pct, 2))
+        else:
+            self._coefficients = None
+
+    def at(self, rpm: float) -> float:
+        """Friction at ``rpm``; the mean of what was reported until the fit has enough spread."""
+        if self._coefficients is not None:
+            a, b, c = self._coefficients
+            low, high = min(self._rpm), max(self._rpm)
+            clamped = min(max(rpm, low), high)  # no extrapolation of a quadratic
+            return (a * clamped + b) * clamped + c
+        return math.fsum(self._pct) / len(self._pct) if self._pct else 0.0

@@ -1,0 +1,264 @@
+"""Total-variation regularized differentiation of vehicle speed (Chartrand's TVR).
+
+The acceleration ``a = ds/dt`` of a denoised speed ``s`` is obtained from measured speed ``y``
+(``n`` samples, period ``dt``) by minimising the continuous-time functional
+
+    J(s) = 1/2 ∫ (s - y)² dt + α ∫ |da/dt| dt,
+
+i.e. least-squares fidelity to the speed plus the total variation of the acceleration, so the
+estimate is piecewise smooth but keeps steps (gear shifts, pedal steps).  Posing it on the
+integrated signal (the speed) rather than on ``a`` makes each lagged-diffusivity step an exact
+symmetric pentadiagonal solve, O(n) per iteration.  Discretised with the second difference
+``D2`` (``D2 s ≈ dt² da/dt``) and divided by ``dt``:
+
+    1/2 Σ (s_i - y_i)² + (α/dt²) Σ_j sqrt((D2 s)_j² + ε dt⁴),
+
+and each iteration solves ``(I + (α/dt²) D2ᵀ W D2) s_{k+1} = y`` with
+``W = diag(1/sqrt((D2 s_k)² + ε dt⁴))``.
+
+Units: ``y``, ``s`` in m/s; ``dt`` in s; ``α`` in m·s (= (m/s)²·s per m/s² of acceleration
+variation), so a given α means the same at any sample rate or record length; ``ε`` in (m/s³)²
+(jerks well below sqrt(ε) are smoothed quadratically rather than as total variation).
+
+Defaults, measured on the test signal of ``tests/test_tvr.py`` (acceleration steps
+0.8/0/-0.5/0.3/0 m/s² over 95 s, 10 Hz, σ = 0.02 m/s noise; RMS derivative error in m/s²):
+
+    quantisation   finite diff.   Savitzky-Golay 2 s, p2   TVR batch   TVR streamed (10 s, lag 1.5 s)
+    1/256 km/h        0.141              0.047               0.027          0.027
+    0.5 km/h          0.306              0.049               0.030          0.030
+
+0.5 s after each step TVR is within 0.03-0.05 m/s² of the new level, Savitzky-Golay 0.06-0.14.
+α = 0.01 m·s with ε = 1e-2 (m/s³)² is the compromise between pure steps and smooth
+acceleration (0.8 m/s² sine, 30 s period, where TVR matches Savitzky-Golay: 0.007 / 0.014):
+α = 0.003 is ~10 % better on steps at 1/256 km/h but ~55 % worse on the sine, α = 0.03 the
+reverse (+20 % steps, -30 % sine); ε = 1e-3 gains ~10 % on steps, loses ~70 % on the sine and
+needs ~40 instead of ~25 iterations.  ``tvr_diff`` takes ≈ 0.17 s on 100 000 samples of a
+random step-acceleration drive (21 iterations at ≈ 8 ms each, 2-core dev machine).
+
+Streaming RMS error versus lag (1/256 km/h; 0.5 km/h in brackets): 0.5 s → 0.039 (0.041),
+1.0 s → 0.029 (0.032), 1.5 s → 0.027 (0.030), 2.0 s → 0.027 (0.030), identical for 10, 15 and
+20 s windows.  Defaults: 10 s window, 1.5 s lag: a sample is emitted with the first sample that
+is at least 1.5 s (data time) newer, so the latency is lag_s to lag_s + dt, at ≈ 1 ms of CPU
+per 10 Hz sample.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.linalg import get_lapack_funcs
+
+DEFAULT_ALPHA = 0.01  # m·s
+DEFAULT_EPS = 1e-2  # (m/s³)²
+DEFAULT_WINDOW_S = 10.0
+DEFAULT_LAG_S = 1.5
+_MIN_SAMPLES = 5  # below this the second-order end formulas and D2 have nothing to act on
+
+
+@dataclass(frozen=True)
+class TvrResult:
+    derivative: np.ndarray  # a (m/s²), same length as y, at the input sample instants
+    smoothed: np.ndarray  # s (m/s)
+    iterations: int
+    converged: bool
+
+
+def _check_params(dt: float, alpha: float, eps: float, max_iter: int, tol: float) -> None:
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be a finite positive sample period in s, got {dt}")
+    if not (np.isfinite(alpha) and alpha >= 0):
+        raise ValueError(f"alpha must be finite and >= 0, got {alpha}")
+    if not (np.isfinite(eps) and eps > 0):
+        raise ValueError(f"eps must be finite and > 0, got {eps}")
+    if max_iter < 1:
+        raise ValueError(f"max_iter must be >= 1, got {max_iter}")
+    if not tol > 0:
+        raise ValueError(f"tol must be > 0, got {tol}")
+
+
+def _as_signal(name: str, x: ArrayLike) -> np.ndarray:
+    arr = np.asarray(x, dtype=float)
+    if arr.ndim != 1:
+        raise ValueError(f"{name} must be 1-D, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite (no NaN/inf)")
+    return arr
+
+
+def tvr_diff(
+    y: ArrayLike,
+    dt: float,
+    alpha: float = DEFAULT_ALPHA,
+    eps: float = DEFAULT_EPS,
+    max_iter: int = 50,
+    tol: float = 1e-6,
+    initial: ArrayLike | None = None,
+) -> TvrResult:
+    """TV-regularized derivative of uniformly sampled ``y`` (period ``dt`` s).
+
+    Iterates lagged diffusivity from ``s_0 = initial`` (default ``y``; a previous window's solution
+    is a far better start, which the streaming variant uses) until ``‖s_{k+1} - s_k‖ <= tol ‖s_{k+1}‖`` or
+    ``max_iter``; ``converged`` is False in the latter case and the last iterate is returned.
+    The derivative is ``np.gradient(s, dt, edge_order=2)``: centred inside, second-order
+    one-sided at the ends, so it is aligned with the input samples.
+    """
+    y = _as_signal("y", y)
+    if y.size < _MIN_SAMPLES:
+        raise ValueError(f"y needs at least {_MIN_SAMPLES} samples, got {y.size}")
+    _check_params(dt, alpha, eps, max_iter, tol)
+
+    c = alpha / dt**2
+    e = eps * dt**4
+    s = y if initial is None else _as_signal("initial", initial)
+    if s.size != y.size:
+        raise ValueError(f"initial must have the length of y ({y.size}), got {s.size}")
+    # LAPACK's banded Cholesky solver straight away: scipy's solveh_banded wrapper costs more
+    # than the O(n) solve itself on the short windows of the streaming variant.
+    (pbsv,) = get_lapack_funcs(("pbsv",), (y,))
+    # Lower band storage of the pentadiagonal matrix: row 0 diagonal, row 1 first and row 2
+    # second sub-diagonal.  The tails of rows 1-2 are padding and stay zero.
+    ab = np.zeros((3, y.size))
+    for k in range(1, max_iter + 1):
+        d2 = s[2:] - 2.0 * s[1:-1] + s[:-2]
+        w = c / np.sqrt(d2 * d2 + e)
+        # D2ᵀ W D2 = Σ_j w_j v_j v_jᵀ with v_j = e_j - 2 e_{j+1} + e_{j+2}
+        ab[0] = 1.0
+        ab[0, :-2] += w
+        ab[0, 1:-1] += 4.0 * w
+        ab[0, 2:] += w
+        ab[1, :-1] = 0.0
+        ab[1, :-2] -= 2.0 * w
+        ab[1, 1:-1] -= 2.0 * w
+        ab[2, :-2] = w
+        _, s_new, info = pbsv(ab, y, lower=1)
+        if info != 0:  # cannot happen for an SPD matrix; guards against a NaN sneaking in
+            raise np.linalg.LinAlgError(f"banded Cholesky failed (info={info})")
+        step = s_new - s
+        s = s_new
+        if step @ step <= tol * tol * (s @ s):
+            return TvrResult(np.gradient(s, dt, edge_order=2), s, k, True)
+    return TvrResult(np.gradient(s, dt, edge_order=2), s, max_iter, False)
+
+
+@dataclass(frozen=True)
+class TvrWindowState:
+    """Sliding-window state: the last ``window_s`` seconds on the uniform grid.
+
+    ``measured`` is False for grid points bridged over dropped frames; those are used in the
+    solve but never emitted.  ``s`` holds the latest solve's smoothed speed at each grid point
+    (NaN before the first), the warm start of the next solve.  ``t_emitted`` is the time of the
+    last emitted sample.
+    """
+
+    window_s: float
+    lag_s: float
+    t: np.ndarray
+    y: np.ndarray
+    measured: np.ndarray
+    s: np.ndarray
+    t_emitted: float
+
+
+def tvr_window_init(window_s: float = DEFAULT_WINDOW_S, lag_s: float = DEFAULT_LAG_S) -> TvrWindowState:
+    """Empty streaming state; every sample will be emitted ``lag_s`` seconds after it arrives."""
+    if not (np.isfinite(lag_s) and lag_s > 0):
+        raise ValueError(f"lag_s must be finite and > 0, got {lag_s}")
+    if not (np.isfinite(window_s) and window_s > lag_s):
+        raise ValueError(f"window_s must be finite and > lag_s ({lag_s}), got {window_s}")
+    empty = np.empty(0)
+    return TvrWindowState(window_s, lag_s, empty, empty, np.empty(0, dtype=bool), empty, -np.inf)
+
+
+def tvr_window_update(
+    t: ArrayLike,
+    y: ArrayLike,
+    state: TvrWindowState,
+    *,
+    dt: float,
+    alpha: float = DEFAULT_ALPHA,
+    eps: float = DEFAULT_EPS,
+    max_iter: int = 200,
+    tol: float = 1e-6,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, TvrWindowState]:
+    """Append samples, return ``(t_out, a_out, s_out, new_state)`` for samples now ``lag_s`` old.
+
+    Samples are placed on a uniform grid of period ``dt``: each one lands ``round(Δt/dt)``
+    (at least 1) slots after its predecessor, so receive-time jitter below dt/2 is ignored (the
+    ECU samples on its own schedule, bus jitter only delays the frame) and dropped frames are
+    bridged by linear interpolation; this is meant for short dropouts, after a long outage start
+    again from ``tvr_window_init``.  For every new grid point TVR is re-solved on the grid points
+    of the preceding ``window_s`` seconds, and samples that have just become ``lag_s`` old are
+    emitted from that solve, so the output depends only on the data, not on how it is chunked
+    into calls.  ``t_out`` are the input times; a window whose solve did not converge emits NaN
+    rather than an unconverged estimate.  ``max_iter`` defaults higher than in ``tvr_diff``:
+    window solves are cheap and a few (on 0.5 km/h quantisation ~15 %) need 50-65 iterations.
+    """
+    t = _as_signal("t", t)
+    y = _as_signal("y", y)
+    if t.size != y.size:
+        raise ValueError(f"t and y must have the same length, got {t.size} and {y.size}")
+    _check_params(dt, alpha, eps, max_iter, tol)
+    # The lag must leave enough samples ahead of the first one for a solve, and the window must
+    # still contain a sample when it becomes due (up to ~1.5 dt after its lag expired).
+    if state.lag_s < _MIN_SAMPLES * dt:
+        raise ValueError(f"lag_s must be >= {_MIN_SAMPLES} samples of dt={dt}, got {state.lag_s}")
+    if state.window_s < state.lag_s + 2 * dt:
+        raise ValueError(f"window_s must be >= lag_s + 2 dt = {state.lag_s + 2 * dt}, got {state.window_s}")
+    if t.size == 0:
+        return np.empty(0), np.empty(0), np.empty(0), state
+    anchor_t = np.concatenate([state.t[-1:], t])
+    if np.any(np.diff(anchor_t) <= 0):
+        raise ValueError("t must be strictly increasing, also across calls")
+
+    anchor_y = np.concatenate([state.y[-1:], y])
+    slot = np.concatenate([[0], np.cumsum(np.maximum(np.rint(np.diff(anchor_t) / dt), 1))]).astype(int)
+    grid = np.arange(slot[-1] + 1)
+    grid_t = np.interp(grid, slot, anchor_t)
+    grid_y = np.interp(grid, slot, anchor_y)
+    grid_t[slot] = anchor_t  # emitted times must be the input times bit for bit
+    grid_y[slot] = anchor_y
+    measured = np.zeros(grid.size, dtype=bool)
+    measured[slot] = True
+    skip = int(state.t.size > 0)  # the anchor sample is already buffered
+    buf_t = np.concatenate([state.t, grid_t[skip:]])
+    buf_y = np.concatenate([state.y, grid_y[skip:]])
+    buf_m = np.concatenate([state.measured, measured[skip:]])
+    buf_s = np.concatenate([state.s, np.full(grid.size - skip, np.nan)])
+
+    out_t: list[np.ndarray] = []
+    out_a: list[np.ndarray] = []
+    out_s: list[np.ndarray] = []
+    t_emitted = state.t_emitted
+    # Every new grid point, bridged ones included, is an arrival: a sample pending before a
+    # dropout is then still emitted from a window that contains it.
+    for i in range(state.t.size, buf_t.size):
+        t_now = buf_t[i]
+        first = np.searchsorted(buf_t, t_emitted, side="right")
+        stop = np.searchsorted(buf_t, t_now - state.lag_s, side="right")
+        due = first + np.flatnonzero(buf_m[first:stop])
+        if due.size == 0:
+            continue
+        lo = np.searchsorted(buf_t, t_now - state.window_s, side="right")
+        window_y = buf_y[lo : i + 1]
+        start = buf_s[lo : i + 1]
+        res = tvr_diff(
+            window_y, dt, alpha, eps, max_iter, tol, initial=np.where(np.isnan(start), window_y, start)
+        )
+        if res.converged:
+            buf_s[lo : i + 1] = res.smoothed
+        out_t.append(buf_t[due])
+        if res.converged:
+            out_a.append(res.derivative[due - lo])
+            out_s.append(res.smoothed[due - lo])
+        else:
+            out_a.append(np.full(due.size, np.nan))
+            out_s.append(np.full(due.size, np.nan))
+        t_emitted = buf_t[due[-1]]
+
+    keep = buf_t > buf_t[-1] - state.window_s
+    new_state = TvrWindowState(
+        state.window_s, state.lag_s, buf_t[keep], buf_y[keep], buf_m[keep], buf_s[keep], t_emitted
+    )
+    if not out_t:
+        return np.empty(0), np.empty(0), np.empty(0), new_state
+    return np.concatenate(out_t), np.concatenate(out_a), np.concatenate(out_s), new_state

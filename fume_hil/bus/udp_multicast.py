@@ -1,0 +1,60 @@
+"""udp_multicast (``udp_multicast[:group[:port]]``): python-can's CAN over IP multicast, for kernels
+without CAN support.
+
+The sockets are pinned to the loopback interface: every node of a bench on one machine sees every
+frame and nothing leaves the host. There is no arbitration, ordering guarantee or rate limit.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import socket
+import struct
+
+import can
+
+from fume_hil.bus import BusSpec, Transport, register
+
+DEFAULT_GROUP = "239.74.163.2"
+DEFAULT_PORT = 43113
+_LOOPBACK = socket.inet_aton("127.0.0.1")
+
+
+def _parse(rest: str) -> BusSpec:
+    group, _, port_text = rest.partition(":")
+    group = group or DEFAULT_GROUP
+    try:
+        address = ipaddress.IPv4Address(group)
+    except ValueError:
+        raise ValueError(f"group {group!r} is not an IPv4 address") from None
+    if not address.is_multicast:
+        raise ValueError(f"group {group} is not a multicast address (224.0.0.0/4)")
+    try:
+        port = int(port_text) if port_text else DEFAULT_PORT
+    except ValueError:
+        raise ValueError(f"port {port_text!r} is not a number") from None
+    if not 1 <= port <= 65535:
+        raise ValueError(f"port {port} is outside 1..65535")
+    return BusSpec("udp_multicast", group, {"port": port})
+
+
+def _open(spec: BusSpec) -> can.BusABC:
+    from can.interfaces.udp_multicast import UdpMulticastBus
+
+    bus = UdpMulticastBus(channel=spec.channel, port=spec.options["port"], hop_limit=1, fd=False)
+    _pin_to_loopback(bus._multicast._socket, spec.channel)
+    return bus
+
+
+def _pin_to_loopback(sock: socket.socket, group: str) -> None:
+    # python-can joins the group on the default-route interface; move membership and sending to lo.
+    membership_any = socket.inet_aton(group) + struct.pack("@I", socket.INADDR_ANY)
+    sock.setsockopt(socket.IPPROTO_IP, socket.IP_DROP_MEMBERSHIP, membership_any)
+    sock.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, socket.inet_aton(group) + _LOOPBACK)
+    sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, _LOOPBACK)
+    sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
+    # A deep receive buffer absorbs bursts (BAM, start-up) while the reader is busy.
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
+
+
+register(Transport("udp_multicast", _parse, _open, lambda: True))

@@ -1,0 +1,217 @@
+"""The sample contract for truth, estimates, health and advice, over zenoh and into JSON Lines.
+
+One JSON object per zenoh sample and per ``.jsonl`` line::
+
+    {"name": "mass_kg", "value": 10450.0, "t_sim": 12.34, "t_wall": 1765432101.5, "seq": 17}
+
+``t_sim`` is simulation time for truth; for an estimate it is the timestamp of the newest frame it
+used. Optional keys: ``t_ref`` (the instant an estimate describes, in the same time base as
+``t_sim``, when it lags the newest frame) and ``ci95`` (a ``[low, high]`` interval). ``seq`` counts per
+stream name from 0, so a subscriber can count gaps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import threading
+import time
+from collections import defaultdict
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+KINDS = ("truth", "estimate", "health", "advice")
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
+@dataclass(frozen=True)
+class Sample:
+    name: str
+    value: float
+    t_sim: float
+    t_wall: float
+    seq: int
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> str:
+        body: dict[str, Any] = {
+            "name": self.name,
+            "value": _finite_or_none(self.value),
+            "t_sim": self.t_sim,
+            "t_wall": self.t_wall,
+            "seq": self.seq,
+        }
+        body.update(self.extra)
+        return json.dumps(body, separators=(",", ":"))
+
+    @classmethod
+    def from_json(cls, text: str) -> Sample:
+        body = json.loads(text)
+        value = body.pop("value")
+        return cls(
+            name=body.pop("name"),
+            value=math.nan if value is None else float(value),
+            t_sim=float(body.pop("t_sim")),
+            t_wall=float(body.pop("t_wall")),
+            seq=int(body.pop("seq")),
+            extra=body,
+        )
+
+
+def _finite_or_none(value: float) -> float | None:
+    return value if math.isfinite(value) else None
+
+
+def key_for(vehicle_id: str, kind: str, name: str) -> str:
+    if kind == "advice":
+        return f"fume/{vehicle_id}/advice"
+    return f"fume/{vehicle_id}/{kind}/{name}"
+
+
+class AtomicTextFile:
+    """A text file written under a temporary name and renamed into place on close, so a reader never
+    sees it half-written."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._partial = path.with_name(path.name + ".part")
+        self._file: TextIO = self._partial.open("w", encoding="utf-8")
+
+    def write_line(self, line: str) -> None:
+        self._file.write(line + "\n")
+
+    def close(self) -> None:
+        if self._file.closed:
+            return
+        self._file.close()
+        self._partial.replace(self.path)
+
+
+# --- zenoh ---------------------------------------------------------------------------------------
+
+
+def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
+    group = parser.add_argument_group("zenoh")
+    group.add_argument(
+        "--zenoh-connect",
+        action="append",
+        metavar="ENDPOINT",
+        help=f"zenoh endpoint to connect to (repeatable; default {DEFAULT_ENDPOINT})",
+    )
+    group.add_argument(
+        "--zenoh-listen", action="append", default=[], metavar="ENDPOINT", help="zenoh endpoint to listen on"
+    )
+    group.add_argument("--no-zenoh", action="store_true", help="publish nothing on zenoh")
+
+
+def zenoh_config(listen: list[str] | tuple[str, ...] = (), connect: list[str] | tuple[str, ...] = ()) -> Any:
+    """A peer configuration with explicit endpoints and multicast scouting off (nothing leaves loopback)."""
+    import zenoh
+
+    config = zenoh.Config()
+    config.insert_json5("mode", '"peer"')
+    config.insert_json5("scouting/multicast/enabled", "false")
+    config.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    config.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    return config
+
+
+def open_session_from_args(args: argparse.Namespace) -> Any | None:
+    if args.no_zenoh:
+        return None
+    import zenoh
+
+    connect = args.zenoh_connect if args.zenoh_connect is not None else [DEFAULT_ENDPOINT]
+    return zenoh.open(zenoh_config(args.zenoh_listen, connect))
+
+
+class StreamPublisher:
+    """Publishes samples of one kind for one vehicle, to zenoh and/or a JSON Lines file."""
+
+    def __init__(self, vehicle_id: str, kind: str, session: Any | None = None, jsonl: Path | None = None):
+        if kind not in KINDS:
+            raise ValueError(f"unknown stream kind {kind!r}")
+        self.vehicle_id = vehicle_id
+        self.kind = kind
+        self._session = session
+        self._publishers: dict[str, Any] = {}
+        self._seq: defaultdict[str, int] = defaultdict(int)
+        self._file = AtomicTextFile(jsonl) if jsonl else None
+        self.published = 0
+
+    def publish(self, name: str, value: float, t_sim: float, **extra: Any) -> Sample:
+        sample = Sample(name, float(value), t_sim, time.time(), self._seq[name], extra)
+        self._seq[name] += 1
+        line = sample.to_json()
+        if self._session is not None:
+            publisher = self._publishers.get(name)
+            if publisher is None:
+                publisher = self._session.declare_publisher(key_for(self.vehicle_id, self.kind, name))
+                self._publishers[name] = publisher
+            publisher.put(line)
+        if self._file is not None:
+            self._file.write_line(line)
+        self.published += 1
+        return sample
+
+    def close(self) -> None:
+        for publisher in self._publishers.values():
+            publisher.undeclare()
+        self._publishers.clear()
+        if self._file is not None:
+            self._file.close()
+
+
+class StreamCollector:
+    """Subscribes to ``fume/<vehicle>/**`` and keeps every sample, by kind and name (tests, the demo)."""
+
+    def __init__(
+        self, session: Any, vehicle_id: str = "*", on_sample: Callable[[str, Sample], None] | None = None
+    ):
+        self._lock = threading.Lock()
+        self._samples: defaultdict[tuple[str, str], list[Sample]] = defaultdict(list)
+        self._on_sample = on_sample
+        self.malformed = 0
+        self._subscriber = session.declare_subscriber(f"fume/{vehicle_id}/**", self._receive)
+
+    def _receive(self, zsample: Any) -> None:
+        parts = str(zsample.key_expr).split("/")
+        kind = parts[2] if len(parts) > 2 else ""
+        try:
+            sample = Sample.from_json(zsample.payload.to_string())
+        except (ValueError, KeyError, TypeError):
+            with self._lock:
+                self.malformed += 1
+            return
+        with self._lock:
+            self._samples[(kind, sample.name)].append(sample)
+        if self._on_sample is not None:
+            self._on_sample(kind, sample)
+
+    def samples(self, kind: str, name: str) -> list[Sample]:
+        with self._lock:
+            return list(self._samples[(kind, name)])
+
+    def names(self) -> Iterator[tuple[str, str]]:
+        with self._lock:
+            return iter(list(self._samples))
+
+    def close(self) -> None:
+        self._subscriber.undeclare()
+
+
+def read_jsonl(path: Path) -> list[Sample]:
+    """Samples of a JSON Lines stream file; raises ValueError naming the file and line when malformed."""
+    samples = []
+    with path.open(encoding="utf-8") as stream:
+        for number, line in enumerate(stream, 1):
+            if not line.strip():
+                continue
+            try:
+                samples.append(Sample.from_json(line))
+            except (ValueError, KeyError, TypeError) as err:
+                raise ValueError(f"{path}:{number}: not a stream sample ({err})") from None
+    return samples

@@ -1,0 +1,82 @@
+"""Emulator and agent as two OS processes on udp_multicast, judged from the zenoh streams alone."""
+
+from __future__ import annotations
+
+import time
+
+from tools.processes import spawn, stop, wait_for
+from tools.rrd import entity_rows
+from tools.scoring import score
+
+CYCLE_S = 120.0
+
+
+def test_live_run_meets_accuracy_floors(bench, hub, tmp_path):
+    agent = spawn(
+        "fume_agent.cli",
+        [
+            "run",
+            "--bus",
+            bench.bus,
+            *bench.zenoh_args(),
+            "--estimates",
+            str(tmp_path / "estimates.jsonl"),
+            "--rerun-save",
+            str(tmp_path / "agent.rrd"),
+        ],
+        log=tmp_path / "agent.log",
+    )
+    try:
+        time.sleep(2.0)
+        emulator = spawn(
+            "emulator.cli",
+            [
+                "run",
+                "--vehicle",
+                "lmtv",
+                "--cycle",
+                "hhddt_transient",
+                "--route",
+                "epa_55mph",
+                "--route-start-m",
+                "1000",
+                "--payload-kg",
+                "1500",
+                "--bus",
+                bench.bus,
+                "--seed",
+                "7",
+                "--duration",
+                str(CYCLE_S),
+                *bench.zenoh_args(),
+                "--truth",
+                str(tmp_path / "truth.jsonl"),
+                "--rerun-save",
+                str(tmp_path / "emulator.rrd"),
+            ],
+            log=tmp_path / "emulator.log",
+        )
+        assert wait_for(emulator, CYCLE_S + 60) == 0, (tmp_path / "emulator.log").read_text()
+        time.sleep(3.0)
+    finally:
+        agent_status = stop(agent)
+    agent_log = (tmp_path / "agent.log").read_text()
+    assert agent_status == 0, agent_log
+    print((tmp_path / "emulator.log").read_text(), agent_log, sep="\n")
+
+    truth = {name: hub.samples("truth", name) for name in ("mass_kg", "grade", "speed_mps")}
+    estimates = {name: hub.samples("estimate", name) for name in ("mass_kg", "grade", "accel_mps2")}
+    assert len(truth["speed_mps"]) >= 10 * CYCLE_S * 0.95, "truth must arrive at >= 10 Hz"
+    result = score(truth, estimates, live=True)
+    print(result.describe())
+    assert abs(result.final_mass_error_pct) <= 5.0
+    assert result.grade_rms_pct <= 1.0
+    assert result.max_estimate_gap_s <= 1.0
+    assert estimates["mass_kg"][-1].t_wall - estimates["mass_kg"][0].t_wall >= CYCLE_S - 10
+
+    agent_rows = entity_rows(tmp_path / "agent.rrd")
+    emulator_rows = entity_rows(tmp_path / "emulator.rrd")
+    for entity in ("/estimate/speed_mps", "/estimate/grade", "/estimate/mass_kg"):
+        assert agent_rows.get(entity, 0) >= 0.5 * CYCLE_S, (entity, agent_rows)
+    for entity in ("/truth/speed_mps", "/truth/grade", "/truth/mass_kg"):
+        assert emulator_rows.get(entity, 0) >= 9 * CYCLE_S, (entity, emulator_rows)

@@ -1,0 +1,1 @@
+"""User-facing tools: the demo run, scoring of estimates against truth, benchmarks (``fume`` command)."""

@@ -1,0 +1,144 @@
+"""``fume demo``: the main job. A full HIL run on the default bus: the emulator plays a drive cycle for an
+LMTV-class truck, the FUME agent runs as its own process, and this process watches truth and estimates
+on zenoh, prints them side by side, scores the run and saves a Rerun recording of both.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import threading
+import time
+from pathlib import Path
+
+import zenoh
+
+from fume_hil.streams import Sample, StreamCollector, zenoh_config
+from tools.processes import Bench, spawn, stop, wait_for
+from tools.scoring import score
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "demo", help="full emulator + agent run, estimates against truth", description=__doc__
+    )
+    parser.add_argument("--bus", help="bus spec (default: socketcan:vcan0 if present, else udp_multicast)")
+    parser.add_argument("--cycle", default="hhddt_transient")
+    parser.add_argument("--route", default="epa_55mph", help="road grade profile (default epa_55mph)")
+    parser.add_argument("--route-start-m", type=float, default=1000.0, help="start this far into the route")
+    parser.add_argument("--payload-kg", type=float, default=1500.0)
+    parser.add_argument("--duration", type=float, default=180.0, help="seconds of real time (default 180)")
+    parser.add_argument("--seed", type=int, default=7)
+    parser.add_argument("--out", type=Path, default=Path("runs/demo"), help="folder for logs and recordings")
+    parser.set_defaults(func=run)
+
+
+class _Board:
+    """Latest truth and estimate values, for the running table."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.latest: dict[tuple[str, str], Sample] = {}
+
+    def __call__(self, kind: str, sample: Sample) -> None:
+        with self.lock:
+            self.latest[(kind, sample.name)] = sample
+
+    def value(self, kind: str, name: str) -> float:
+        with self.lock:
+            sample = self.latest.get((kind, name))
+        return sample.value if sample is not None else math.nan
+
+
+def run(args: argparse.Namespace) -> int:
+    args.out.mkdir(parents=True, exist_ok=True)
+    bench = Bench.on_free_ports(args.bus)
+    board = _Board()
+    session = zenoh.open(zenoh_config(listen=[bench.zenoh_endpoint]))
+    collector = StreamCollector(session, bench.vehicle_id, on_sample=board)
+    print(f"bus {bench.bus}, zenoh hub {bench.zenoh_endpoint}, output in {args.out}/", flush=True)
+    agent = spawn(
+        "fume_agent.cli",
+        [
+            "run",
+            "--bus",
+            bench.bus,
+            *bench.zenoh_args(),
+            "--estimates",
+            str(args.out / "estimates.jsonl"),
+            "--rerun-save",
+            str(args.out / "agent.rrd"),
+        ],
+        log=args.out / "agent.log",
+    )
+    time.sleep(2.0)  # the agent must be listening before the engine's first EC1 broadcast
+    emulator = spawn(
+        "emulator.cli",
+        [
+            "run",
+            "--vehicle",
+            "lmtv",
+            "--cycle",
+            args.cycle,
+            "--route",
+            args.route,
+            "--route-start-m",
+            str(args.route_start_m),
+            "--payload-kg",
+            str(args.payload_kg),
+            "--bus",
+            bench.bus,
+            "--seed",
+            str(args.seed),
+            "--duration",
+            str(args.duration),
+            *bench.zenoh_args(),
+            "--truth",
+            str(args.out / "truth.jsonl"),
+            "--rerun-save",
+            str(args.out / "emulator.rrd"),
+        ],
+        log=args.out / "emulator.log",
+    )
+    header = ("time", "speed km/h", "mass true", "mass est", "grade true", "grade est")
+    print(" ".join(f"{h:>10}" for h in header))
+    started = time.monotonic()
+    try:
+        while emulator.poll() is None:
+            time.sleep(5.0)
+            print(
+                f"{time.monotonic() - started:10.0f} {3.6 * board.value('truth', 'speed_mps'):10.1f} "
+                f"{board.value('truth', 'mass_kg'):10.0f} {board.value('estimate', 'mass_kg'):10.0f} "
+                f"{100 * board.value('truth', 'grade'):9.2f}% {100 * board.value('estimate', 'grade'):9.2f}%",
+                flush=True,
+            )
+        wait_for(emulator, 30.0)
+        time.sleep(3.0)  # the agent releases estimates a couple of seconds after the frames
+    finally:
+        stop(emulator)
+        stop(agent)
+    truth = {name: collector.samples("truth", name) for name in ("mass_kg", "grade")}
+    estimates = {name: collector.samples("estimate", name) for name in ("mass_kg", "grade")}
+    collector.close()
+    session.close()
+    if emulator.returncode != 0 or agent.returncode != 0:
+        print(
+            f"emulator exit {emulator.returncode}, agent exit {agent.returncode}: see {args.out}/*.log",
+            file=sys.stderr,
+        )
+        return 1
+    if not all(truth.values()) or not all(estimates.values()):
+        print("no truth or no estimates arrived over zenoh: see the logs", file=sys.stderr)
+        return 1
+    result = score(truth, estimates, live=True)
+    print()
+    print((args.out / "emulator.log").read_text().strip())
+    print((args.out / "agent.log").read_text().strip())
+    print()
+    print("summary:", result.describe())
+    print(
+        f"Rerun recordings: {args.out / 'emulator.rrd'} (truth) and {args.out / 'agent.rrd'} (estimates); "
+        f"open both together with `rerun {args.out}/emulator.rrd {args.out}/agent.rrd`"
+    )
+    return 0

@@ -1,0 +1,100 @@
+"""Score estimate streams against truth: mass error, grade RMS, convergence time, gaps and latency.
+
+Live streams are aligned on wall-clock time (truth ``t_wall``; an estimate's ``t_ref``, a receive
+timestamp); replayed ones on simulation time (truth ``t_sim``; ``t_ref`` from frame timestamps).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from fume_hil.streams import Sample
+
+MASS_TOLERANCE = 0.05
+GRADE_WARMUP_S = 10.0
+
+
+@dataclass(frozen=True)
+class Score:
+    final_mass_error_pct: float
+    mass_converged_after_s: float  # since the first estimate; inf if never within tolerance to the end
+    grade_rms_pct: float  # in percent grade, after GRADE_WARMUP_S
+    max_estimate_gap_s: float
+    estimates: int
+    latency_p50_ms: float
+    latency_p99_ms: float
+
+    def describe(self) -> str:
+        return (
+            f"final mass error {self.final_mass_error_pct:+.2f} %, "
+            f"mass within {100 * MASS_TOLERANCE:.0f} % from {self.mass_converged_after_s:.1f} s on, "
+            f"grade RMS error {self.grade_rms_pct:.3f} % grade, "
+            f"longest gap between estimates {self.max_estimate_gap_s:.2f} s, "
+            f"frame-to-estimate latency p50 {self.latency_p50_ms:.1f} ms / p99 {self.latency_p99_ms:.1f} ms"
+        )
+
+
+def _truth_series(samples: list[Sample], live: bool) -> tuple[np.ndarray, np.ndarray]:
+    t = np.array([s.t_wall if live else s.t_sim for s in samples])
+    v = np.array([s.value for s in samples])
+    order = np.argsort(t, kind="stable")
+    return t[order], v[order]
+
+
+def _estimate_series(samples: list[Sample]) -> tuple[np.ndarray, np.ndarray]:
+    t = np.array([float(s.extra.get("t_ref", s.t_sim)) for s in samples])
+    v = np.array([s.value for s in samples])
+    return t, v
+
+
+def convergence_time(t: np.ndarray, relative_error: np.ndarray, tolerance: float) -> float:
+    """Time from the first sample after which the error stays within tolerance to the end."""
+    outside = np.flatnonzero(~(np.abs(relative_error) <= tolerance))
+    if outside.size == 0:
+        return 0.0
+    if outside[-1] == len(t) - 1:
+        return math.inf
+    return float(t[outside[-1] + 1] - t[0])
+
+
+def score(truth: dict[str, list[Sample]], estimates: dict[str, list[Sample]], live: bool) -> Score:
+    """``truth`` and ``estimates`` map stream names to samples; needs mass_kg and grade in both."""
+    mass_t, mass_est = _estimate_series(estimates["mass_kg"])
+    truth_mass_t, truth_mass = _truth_series(truth["mass_kg"], live)
+    mass_true = np.interp(mass_t, truth_mass_t, truth_mass)
+    mass_error = (mass_est - mass_true) / mass_true
+    grade_t, grade_est = _estimate_series(estimates["grade"])
+    truth_grade_t, truth_grade = _truth_series(truth["grade"], live)
+    inside = (grade_t >= grade_t[0] + GRADE_WARMUP_S) & (grade_t <= truth_grade_t[-1])
+    grade_error = grade_est[inside] - np.interp(grade_t[inside], truth_grade_t, truth_grade)
+    # Gaps between consecutive estimates while truth was flowing: wall time live, data time replayed.
+    truth_end = max(s.t_wall if live else s.t_sim for s in truth["mass_kg"])
+    arrival = sorted(
+        s.t_wall if live else float(s.extra.get("t_ref", s.t_sim))
+        for stream in estimates.values()
+        for s in stream
+    )
+    arrival = [t for t in arrival if t <= truth_end]
+    gaps = np.diff(arrival) if len(arrival) > 1 else np.array([math.inf])
+    latency = (
+        np.array([1e3 * (s.t_wall - s.t_sim) for s in estimates["grade"]]) if live else np.array([math.nan])
+    )
+    return Score(
+        final_mass_error_pct=100 * float(mass_error[-1]),
+        mass_converged_after_s=convergence_time(mass_t, mass_error, MASS_TOLERANCE),
+        grade_rms_pct=100 * float(np.sqrt(np.mean(grade_error**2))) if grade_error.size else math.nan,
+        max_estimate_gap_s=float(gaps.max()),
+        estimates=sum(len(stream) for stream in estimates.values()),
+        latency_p50_ms=float(np.percentile(latency, 50)),
+        latency_p99_ms=float(np.percentile(latency, 99)),
+    )
+
+
+def by_name(samples: list[Sample]) -> dict[str, list[Sample]]:
+    streams: dict[str, list[Sample]] = {}
+    for sample in samples:
+        streams.setdefault(sample.name, []).append(sample)
+    return streams
