@@ -19,11 +19,20 @@ MAX_GRADE = 0.6  # 31°: steeper than any road a wheeled truck drives
 
 @dataclass(frozen=True)
 class DriveCycle:
+    """A speed trace (``time_s``, ``speed_mps``, and the distance it covers) and a road: grade
+    against distance along it, by default the trace's own grade column at the trace's own distance."""
+
     name: str
     time_s: np.ndarray
     speed_mps: np.ndarray
-    grade: np.ndarray  # at each time sample of the original trace
     distance_m: np.ndarray  # the trace's own distance at each time sample
+    road_distance_m: np.ndarray
+    road_grade: np.ndarray
+
+    @property
+    def grade(self) -> np.ndarray:
+        """Grade along the trace, at each of its time samples."""
+        return np.interp(self.distance_m, self.road_distance_m, self.road_grade)
 
     @property
     def duration_s(self) -> float:
@@ -33,19 +42,19 @@ class DriveCycle:
         return float(np.interp(t, self.time_s, self.speed_mps))
 
     def grade_at_distance(self, distance_m: float) -> float:
-        return float(np.interp(distance_m, self.distance_m, self.grade))
+        return float(np.interp(distance_m, self.road_distance_m, self.road_grade))
 
     def with_route(self, route: DriveCycle, start_m: float = 0.0) -> DriveCycle:
         """This speed trace on another cycle's road, starting ``start_m`` into it: the grade comes from
         ``route`` by distance (held at its last value past the route's end)."""
-        if not 0.0 <= start_m < route.distance_m[-1]:
+        length = route.road_distance_m[-1]
+        if not 0.0 <= start_m < length:
             raise InputError(
-                "route start",
-                f"{start_m:g} m is outside route {route.name!r} (0..{route.distance_m[-1]:.0f} m)",
+                "route start", f"{start_m:g} m is outside route {route.name!r} (0..{length:.0f} m)"
             )
-        grade = np.interp(self.distance_m + start_m, route.distance_m, route.grade)
         name = f"{self.name}@{route.name}" + (f"+{start_m:g}m" if start_m else "")
-        return DriveCycle(name, self.time_s, self.speed_mps, grade, self.distance_m)
+        road_distance = route.road_distance_m - start_m
+        return DriveCycle(name, self.time_s, self.speed_mps, self.distance_m, road_distance, route.road_grade)
 
 
 def builtin_cycles() -> list[str]:
@@ -114,4 +123,4 @@ def parse_cycle(text: str, source: str, name: str) -> DriveCycle:
     time_s = data[:, 0] - data[0, 0]
     speed = data[:, 1]
     distance = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(time_s))])
-    return DriveCycle(name, time_s, speed, data[:, 2], distance)
+    return DriveCycle(name, time_s, speed, distance, distance, data[:, 2])

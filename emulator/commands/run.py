@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     from emulator.runner import Emulation, RunSettings
     from emulator.sinks import FrameSink, TruthSink, open_log_writer
     from emulator.vehicles import ProfileError, load_vehicle
-    from fume_hil.bus import open_bus
+    from fume_hil.bus import default_spec, open_bus
 
     _check(args)
     try:
@@ -87,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
     )
     signal.signal(signal.SIGTERM, _raise_interrupt)
     if not args.quiet:
-        where = f"log {args.record}" if args.afap else f"bus {bus.channel_info}"
+        where = f"log {args.record}" if args.afap else f"bus {args.bus or default_spec()}"
         print(
             f"emulating {vehicle.name} ({settings.mass_kg:.0f} kg) on {cycle.name} "
             f"({settings.end_s:.0f} s) → {where}",

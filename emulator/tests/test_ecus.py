@@ -1,0 +1,104 @@
+"""The virtual ECUs' frames, decoded by the agent's decoder: what goes out is what comes back."""
+
+import math
+
+import numpy as np
+import pytest
+
+from bus_profiles import load_bus_profile, load_database
+from emulator.ecus import GroupEncoder, address_claim, build_groups, ecu_name
+from fume_agent.decoder import J1939Decoder
+from fume_hil.j1939 import split_id
+from fume_hil.j1939.transport import bam_frames
+
+STATE = {
+    "accel_pedal": 0.42,
+    "brake_pedal": 0.0,
+    "driver_demand_pct": 55.0,
+    "indicated_torque_pct": 47.3,
+    "engine_speed_rpm": 1612.375,
+    "max_available_pct": 96.0,
+    "friction_torque_pct": 7.0,
+    "speed_mps": 12.5,
+    "lockup_engaged": 1.0,
+    "shift_in_progress": 0.0,
+    "wheel_radius_m": 0.565,
+    "final_drive": 9.06,
+    "gear": 4.0,
+    "gear_ratio": 1.41,
+    "fuel_rate_lph": 31.2,
+    "fuel_used_l": 2.0,
+    "distance_m": 5000.0,
+    "accel_mps2": 0.31,
+    "grade": 0.02,
+    "idle_rpm": 700.0,
+    "governed_rpm": 2600.0,
+    "ref_torque_nm": 1108.0,
+    **{f"wot_rpm_{k}": 700.0 + 300 * k for k in range(1, 7)},
+    **{f"wot_nm_{k}": 600.0 + 50 * k for k in range(1, 7)},
+}
+
+
+def _frame(arbitration_id, data, timestamp=0.0):
+    import can
+
+    return can.Message(arbitration_id=arbitration_id, data=data, is_extended_id=True, timestamp=timestamp)
+
+
+def _encode(name, sigma=None):
+    message = load_database().get_message_by_name(name)
+    return message, GroupEncoder(message, sigma or {}).encode(STATE, np.random.default_rng(1))
+
+
+def test_quantized_values_round_trip_and_missing_signals_are_not_available():
+    decoder = J1939Decoder()
+    _, data = _encode("CCVS1")
+    decoded = decoder.feed(_frame(0x18FEF100, data))
+    assert decoded.name == "CCVS1" and decoded.source == 0x00
+    assert decoded.values["WheelBasedVehicleSpeed"] == pytest.approx(45.0, abs=1 / 256)
+    assert decoded.values["ClutchSwitch"] is None  # an automatic has no clutch switch: sent as 11
+    assert decoded.values["BrakeSwitch"] == 0
+    _, data = _encode("EEC1")
+    values = decoder.feed(_frame(0x0CF00400, data)).values
+    assert values["EngineSpeed"] == pytest.approx(1612.375)
+    torque = values["ActualEnginePctTorque"] + values["ActualEnginePctTorqueFrac"]
+    assert torque == pytest.approx(47.3, abs=1 / 16)  # SPN 4154 adds 1/8 % resolution
+    assert values["EngineControlSourceAddress"] is None
+    _, data = _encode("VDC2")
+    values = decoder.feed(_frame(0x18F0090B, data)).values
+    specific_force = 0.31 + 9.80665 * math.sin(math.atan(0.02))
+    assert values["LongitudinalAcceleration"] == pytest.approx(specific_force, abs=0.05)
+
+
+def test_unused_bits_are_ones():
+    _, data = _encode("EEC3")
+    assert data[5:] == b"\xff\xff\xff"  # bytes 6-8 are not defined in our EEC3
+
+
+def test_noise_is_seeded_and_reproducible():
+    message = load_database().get_message_by_name("CCVS1")
+    encoder = GroupEncoder(message, {"WheelBasedVehicleSpeed": 0.5})
+    first = [encoder.encode(STATE, rng) for rng in [np.random.default_rng(7)] for _ in range(5)]
+    second = [encoder.encode(STATE, rng) for rng in [np.random.default_rng(7)] for _ in range(5)]
+    assert first == second and len(set(first)) > 1
+
+
+def test_ec1_goes_out_by_bam_and_is_reassembled_with_the_reference_torque():
+    _, data = _encode("EC1")
+    assert len(data) == 40
+    decoder = J1939Decoder()
+    frames = bam_frames(0xFEE3, data, 0x00)
+    results = [decoder.feed(_frame(f.arbitration_id, f.data, f.delay_s)) for f in frames]
+    assert results[:-1] == [None] * 6
+    assert results[-1].name == "EC1"
+    assert results[-1].values["EngineReferenceTorque"] == 1108
+    assert results[-1].values["EngineSpeedAtIdlePoint1"] == 700
+
+
+def test_profile_groups_have_the_profile_rates_and_addresses():
+    groups = {group.name: group for group in build_groups(load_bus_profile("lmtv"))}
+    assert groups["EEC1"].period_s == 0.02 and split_id(groups["EEC1"].arbitration_id).priority == 3
+    assert groups["EBC1"].source_address == 0x0B and groups["ETC1"].source_address == 0x03
+    assert groups["EC1"].length == 40
+    arbitration_id, payload = address_claim(ecu_name(function=0, identity=0x1F001), 0x00)
+    assert arbitration_id == 0x18EEFF00 and payload[5] == 0 and payload[7] >> 4 == 1

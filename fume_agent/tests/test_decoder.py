@@ -1,0 +1,46 @@
+import can
+
+from fume_agent.decoder import J1939Decoder
+
+
+def _frame(arbitration_id, data, extended=True, **kwargs):
+    return can.Message(arbitration_id=arbitration_id, data=data, is_extended_id=extended, **kwargs)
+
+
+def test_pgn_index_ignores_priority_and_source_address():
+    decoder = J1939Decoder()
+    data = bytes([0xFF, 0x00, 0x32, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF])  # CCVS1: 50 km/h, rest n/a
+    for arbitration_id in (0x18FEF100, 0x0CFEF117, 0x18FEF1EE):
+        decoded = decoder.feed(_frame(arbitration_id, data))
+        assert decoded.name == "CCVS1" and decoded.values["WheelBasedVehicleSpeed"] == 50.0
+    assert decoded.source == 0xEE
+
+
+def test_not_available_and_error_codes_become_none():
+    decoder = J1939Decoder()
+    # EEC1 engine speed 0xFFFF (n/a) and 0xFE00 (error); actual torque 0xFB (reserved).
+    for speed in (b"\xff\xff", b"\x00\xfe"):
+        data = b"\xff\xff\xfb" + speed + b"\xff\xff\xff"
+        values = decoder.feed(_frame(0x0CF00400, data)).values
+        assert values["EngineSpeed"] is None and values["ActualEnginePctTorque"] is None
+
+
+def test_malformed_traffic_is_counted_never_raised():
+    decoder = J1939Decoder()
+    frames = [
+        _frame(0x0CF00400, b"\x00\x01"),  # EEC1 with DLC 2
+        _frame(0x123, bytes(8), extended=False),  # an 11-bit frame on a J1939 bus
+        _frame(0x0, b"", is_error_frame=True),
+        _frame(0x1CEBFF00, bytes([1, 2, 3, 4, 5, 6, 7, 8])),  # TP.DT with no BAM announced
+        _frame(0x18FF1234, bytes(8)),  # a proprietary PGN our DBC does not know
+        _frame(0x18EEFF00, bytes(8)),  # an address claim: network management, not malformed
+    ]
+    assert all(decoder.feed(frame) is None for frame in frames)
+    report = decoder.report()
+    assert report["bad_length_EEC1"] == 1
+    assert report["not_j1939"] == 1
+    assert report["error_frames"] == 1
+    assert report["tp_dt_without_session"] == 1
+    assert report["unknown_pgn"] == 1
+    assert report["network_management"] == 1
+    assert decoder.malformed() == 4

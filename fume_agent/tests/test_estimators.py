@@ -1,0 +1,81 @@
+import math
+
+import numpy as np
+
+from fume_agent.estimators.grade import grade_filter_init, grade_filter_update
+from fume_agent.estimators.mass import physical, regressor, rls_init, rls_update
+from fume_agent.signals import FrictionCurve
+
+G = 9.80665
+
+
+def _drive(seed: int, mass=12_000.0, c1=1100.0, c2=15.0, c3=3.5, seconds=400):
+    """Synthetic regression data from the exact acceleration balance, with noisy acceleration."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(0, seconds, 0.1)
+    speed = 12 + 8 * np.sin(t / 23) + 2 * np.sin(t / 5.1)
+    grade = 0.03 * np.sin(t / 37)
+    force = 6000 + 5000 * np.sin(t / 7.3) + 3000 * np.sin(t / 2.9)
+    sin_grade = np.sin(np.arctan(grade))
+    accel = (force - c1 - c2 * speed - c3 * speed**2) / mass - G * sin_grade
+    return regressor(force, speed, sin_grade), accel + rng.normal(0, 0.05, t.size)
+
+
+def test_rls_recovers_mass_resistance_and_g():
+    phi, accel = _drive(3)
+    _, state = rls_update(phi, accel, np.ones(len(accel), bool), rls_init(prior_mass_kg=9000))
+    estimate = physical(state)
+    assert abs(estimate.mass_kg / 12_000 - 1) < 0.01
+    assert abs(estimate.c1_n / 1100 - 1) < 0.1
+    assert abs(estimate.c3_n_per_mps2 / 3.5 - 1) < 0.1
+    assert abs(estimate.g_mps2 - G) < 0.1
+    low, high = estimate.mass_ci95
+    assert low < 12_000 < high and high - low < 600
+
+
+def test_rls_is_streamable_in_chunks_and_skips_invalid_samples():
+    phi, accel = _drive(4, seconds=100)
+    valid = np.arange(len(accel)) % 3 != 0
+    whole, state_whole = rls_update(phi, accel, valid, rls_init())
+    state = rls_init()
+    pieces = []
+    for chunk in np.array_split(np.arange(len(accel)), 7):
+        track, state = rls_update(phi[chunk], accel[chunk], valid[chunk], state)
+        pieces.append(track)
+    assert np.allclose(np.vstack(pieces), whole)
+    assert state.accepted == valid.sum() == state_whole.accepted
+    _, untouched = rls_update(phi, accel, np.zeros(len(accel), bool), rls_init())
+    assert np.array_equal(untouched.theta, rls_init().theta)
+
+
+def test_grade_filter_tracks_a_hill_through_acceleration_steps():
+    rng = np.random.default_rng(5)
+    t_acc = np.arange(0, 120, 0.01)
+    grade = 0.04 * np.clip((t_acc - 30) / 20, 0, 1)  # flat, then up to 4 % over 20 s
+    accel = np.where((t_acc // 10) % 2 == 0, 0.6, -0.3)  # sharp steps every 10 s
+    speed = 10 + np.cumsum(accel) * 0.01
+    specific = accel + G * np.sin(np.arctan(grade)) + rng.normal(0, 0.08, t_acc.size)
+    specific = np.round(specific / 0.1) * 0.1  # VDC2 resolution
+    speed_idx = np.arange(0, t_acc.size, 10)
+    noisy_kmh = (speed[speed_idx] + rng.normal(0, 0.02, speed_idx.size)) * 3.6
+    measured_speed = np.round(noisy_kmh * 256) / 256 / 3.6  # CCVS1 resolution
+    times = np.concatenate([t_acc, t_acc[speed_idx] + 1e-6])
+    values = np.concatenate([specific, measured_speed])
+    is_speed = np.concatenate([np.zeros(t_acc.size, bool), np.ones(speed_idx.size, bool)])
+    order = np.argsort(times, kind="stable")
+    state = grade_filter_init()
+    t_out, estimate, _ = grade_filter_update(times[order], values[order], is_speed[order], state)
+    true = np.interp(t_out, t_acc, grade)
+    settled = t_out > 10
+    error = estimate[settled] - np.interp(t_out[settled] - 1.0, t_acc, grade)  # read one second late
+    assert math.sqrt(np.mean(error**2)) < 0.002  # 0.2 % grade RMS through the steps
+    assert abs(estimate[-1] - true[-1]) < 0.002
+
+
+def test_friction_curve_interpolates_between_whole_percent_steps():
+    curve = FrictionCurve()
+    rpm = np.linspace(700, 2500, 60)
+    exact = 5.0 + 0.004 * (rpm - 700)
+    for r, f in zip(rpm, np.round(exact), strict=True):
+        curve.add(float(r), float(f))
+    assert abs(curve.at(1234.0) - (5.0 + 0.004 * 534)) < 0.15  # far finer than the 1 % reports

@@ -1,0 +1,89 @@
+"""Benchmark: the agent's replay throughput (decode + estimation), against baselines measured in the
+same run on the same recording: reading the log alone, and reading plus J1939 decoding.
+
+    python -m tools.benchmarks.replay_throughput [--cycle hhddt_transient] [--duration S]
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from fume_agent.bus_input import recorded_frames
+from fume_agent.decoder import J1939Decoder
+from fume_agent.pipeline import Pipeline
+
+
+def _timed(label: str, work) -> float:
+    started = time.perf_counter()
+    count = work()
+    elapsed = time.perf_counter() - started
+    rate = count / elapsed
+    print(f"  {label:<34} {count:>8} frames in {elapsed:6.2f} s = {rate:>10,.0f} frames/s", flush=True)
+    return rate
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cycle", default="hhddt_transient")
+    parser.add_argument("--duration", type=float, default=300.0)
+    args = parser.parse_args(argv)
+    with tempfile.TemporaryDirectory() as folder:
+        log = Path(folder) / "bench.blf"
+        print(f"recording {args.duration:.0f} s of {args.cycle} at --afap ...", flush=True)
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "emulator.cli",
+                "run",
+                "--cycle",
+                args.cycle,
+                "--duration",
+                str(args.duration),
+                "--afap",
+                "--record",
+                str(log),
+                "--no-zenoh",
+                "--quiet",
+            ],
+            check=True,
+        )
+
+        def read_only() -> int:
+            return sum(1 for _ in recorded_frames(log))
+
+        def read_and_decode() -> int:
+            decoder = J1939Decoder()
+            for frame in recorded_frames(log):
+                decoder.feed(frame)
+            return decoder.counters["frames"]
+
+        def full_agent() -> int:
+            decoder = J1939Decoder()
+            pipeline = Pipeline(lambda estimate: None)
+            for frame in recorded_frames(log):
+                group = decoder.feed(frame)
+                if group is not None:
+                    pipeline.on_group(group)
+            pipeline.finish()
+            return decoder.counters["frames"]
+
+        read = _timed("read the log (baseline)", read_only)
+        decode = _timed("read + J1939 decode", read_and_decode)
+        agent = _timed("read + decode + estimation (agent)", full_agent)
+        bus_rate = read_only() / args.duration
+    print(
+        f"agent replay: {agent:,.0f} frames/s = {agent / read:.2f} x log reading, "
+        f"{agent / decode:.2f} x decoding alone; {agent / bus_rate:.0f}x real time for this bus "
+        f"({bus_rate:.0f} frames/s)"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
