@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import bisect
 import csv
 import io
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from importlib import resources
 from pathlib import Path
 
@@ -14,6 +16,14 @@ import numpy as np
 from fume_hil.errors import InputError
 
 COLUMNS = ("time_s", "speed_mps", "grade")
+# Headers we read, by the columns that play time, speed and grade: ours, then FASTSim 2's (whose files may
+# add cycRoadType and often start with a BOM) and FASTSim 3's, so their cycle files load unconverted.
+FORMATS = {
+    "": COLUMNS,
+    "FASTSim-2 ": ("cycSecs", "cycMps", "cycGrade"),
+    "FASTSim-3 ": ("time_seconds", "speed_meters_per_second", "grade"),
+}
+TACTICAL_PREFIX = "tactical:"
 MAX_GRADE = 0.6  # 31°: steeper than any road a wheeled truck drives
 
 
@@ -38,11 +48,20 @@ class DriveCycle:
     def duration_s(self) -> float:
         return float(self.time_s[-1])
 
+    # Scalar lookups happen several times per 10 ms step: bisect on lists beats np.interp's overhead.
+    @cached_property
+    def _speed_table(self) -> tuple[list[float], list[float]]:
+        return self.time_s.tolist(), self.speed_mps.tolist()
+
+    @cached_property
+    def _road_table(self) -> tuple[list[float], list[float]]:
+        return self.road_distance_m.tolist(), self.road_grade.tolist()
+
     def speed_at(self, t: float) -> float:
-        return float(np.interp(t, self.time_s, self.speed_mps))
+        return _lerp(*self._speed_table, t)
 
     def grade_at_distance(self, distance_m: float) -> float:
-        return float(np.interp(distance_m, self.road_distance_m, self.road_grade))
+        return _lerp(*self._road_table, distance_m)
 
     def with_route(self, route: DriveCycle, start_m: float = 0.0) -> DriveCycle:
         """This speed trace on another cycle's road, starting ``start_m`` into it: the grade comes from
@@ -57,6 +76,17 @@ class DriveCycle:
         return DriveCycle(name, self.time_s, self.speed_mps, self.distance_m, road_distance, route.road_grade)
 
 
+def _lerp(xs: list[float], ys: list[float], x: float) -> float:
+    """np.interp for one point: linear inside, the end values held outside."""
+    i = bisect.bisect_right(xs, x)
+    if i == 0:
+        return ys[0]
+    if i == len(xs):
+        return ys[-1]
+    x0, x1 = xs[i - 1], xs[i]
+    return ys[i - 1] + (ys[i] - ys[i - 1]) * (x - x0) / (x1 - x0)
+
+
 def builtin_cycles() -> list[str]:
     return sorted(
         entry.name[:-4] for entry in resources.files("drive_cycles").iterdir() if entry.name.endswith(".csv")
@@ -64,7 +94,10 @@ def builtin_cycles() -> list[str]:
 
 
 def load_cycle(name_or_path: str) -> DriveCycle:
-    """A shipped cycle by name (``hhddt_transient``) or a CSV file by path; errors name file and line."""
+    """A shipped cycle by name (``hhddt_transient``), a generated tactical course (``tactical:<seed>``) or a
+    CSV file by path (ours or FASTSim 2/3); errors name file and line."""
+    if name_or_path.startswith(TACTICAL_PREFIX):
+        return _tactical(name_or_path)
     path = Path(name_or_path)
     if path.suffix.lower() == ".csv":
         try:
@@ -76,29 +109,54 @@ def load_cycle(name_or_path: str) -> DriveCycle:
     if not entry.is_file():
         known = ", ".join(builtin_cycles())
         raise InputError(
-            f"drive cycle {name_or_path!r}", f"no such cycle (shipped: {known}; or give a .csv path)"
+            f"drive cycle {name_or_path!r}",
+            f"no such cycle (shipped: {known}; or {TACTICAL_PREFIX}<seed>, or a .csv path)",
         )
     return parse_cycle(
         entry.read_text(encoding="utf-8-sig"), f"drive_cycles/{name_or_path}.csv", name_or_path
     )
 
 
+def _tactical(name: str) -> DriveCycle:
+    # Imported here because the generator builds on this module's DriveCycle.
+    from emulator.courses import tactical_course
+
+    seed = name.removeprefix(TACTICAL_PREFIX)
+    if not (seed.isascii() and seed.isdigit()):
+        raise InputError(f"drive cycle {name!r}", f"seed {seed!r} is not a non-negative integer")
+    return tactical_course(int(seed))
+
+
+def trace_distance(time_s: np.ndarray, speed_mps: np.ndarray) -> np.ndarray:
+    """Distance covered by a speed trace at each of its samples, speed taken as linear between them."""
+    return np.concatenate([[0.0], np.cumsum(0.5 * (speed_mps[1:] + speed_mps[:-1]) * np.diff(time_s))])
+
+
+def _columns_for(header: list[str], source: str) -> tuple[str, ...]:
+    """The time, speed and grade columns of whichever format the header shares most columns with."""
+    label, columns = max(FORMATS.items(), key=lambda item: sum(column in header for column in item[1]))
+    missing = [column for column in columns if column not in header]
+    if missing:
+        accepted = " or ".join(f"{fmt}{','.join(names)}" for fmt, names in FORMATS.items())
+        raise InputError(f"{source}:1", f"missing {label}column(s) {', '.join(missing)} (need {accepted})")
+    return columns
+
+
 def parse_cycle(text: str, source: str, name: str) -> DriveCycle:
-    reader = csv.reader(io.StringIO(text))
+    reader = csv.reader(io.StringIO(text.removeprefix("\ufeff")))
     header = next(reader, None)
     if header is None:
         raise InputError(source, "empty file")
     header = [column.strip() for column in header]
-    missing = [column for column in COLUMNS if column not in header]
-    if missing:
-        raise InputError(f"{source}:1", f"missing column(s) {', '.join(missing)} (need {','.join(COLUMNS)})")
-    index = [header.index(column) for column in COLUMNS]
+    columns = _columns_for(header, source)
+    index = [header.index(column) for column in columns]
+    time_column, speed_column, grade_column = columns
     rows: list[tuple[float, float, float]] = []
     for line_number, row in enumerate(reader, 2):
         if not row or all(not cell.strip() for cell in row):
             continue
         values = []
-        for column, i in zip(COLUMNS, index, strict=True):
+        for column, i in zip(columns, index, strict=True):
             cell = row[i].strip() if i < len(row) else ""
             try:
                 value = float(cell)
@@ -109,12 +167,14 @@ def parse_cycle(text: str, source: str, name: str) -> DriveCycle:
             values.append(value)
         t, v, g = values
         if v < 0:
-            raise InputError(f"{source}:{line_number}", f"speed_mps {v} is negative")
+            raise InputError(f"{source}:{line_number}", f"{speed_column} {v} is negative")
         if abs(g) > MAX_GRADE:
-            raise InputError(f"{source}:{line_number}", f"grade {g} is beyond ±{MAX_GRADE} (rise over run)")
+            raise InputError(
+                f"{source}:{line_number}", f"{grade_column} {g} is beyond ±{MAX_GRADE} (rise over run)"
+            )
         if rows and t <= rows[-1][0]:
             raise InputError(
-                f"{source}:{line_number}", f"time_s {t} does not increase (previous {rows[-1][0]})"
+                f"{source}:{line_number}", f"{time_column} {t} does not increase (previous {rows[-1][0]})"
             )
         rows.append((t, v, g))
     if len(rows) < 2:
@@ -122,5 +182,5 @@ def parse_cycle(text: str, source: str, name: str) -> DriveCycle:
     data = np.array(rows)
     time_s = data[:, 0] - data[0, 0]
     speed = data[:, 1]
-    distance = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(time_s))])
+    distance = trace_distance(time_s, speed)
     return DriveCycle(name, time_s, speed, distance, distance, data[:, 2])

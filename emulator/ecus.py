@@ -112,6 +112,8 @@ def _split_fraction(raw_value: float) -> tuple[int, int]:
 @dataclass(frozen=True)
 class _SignalCodec:
     name: str
+    source: Source | None
+    start: int
     scale: float
     offset: float
     na_raw: int
@@ -120,13 +122,23 @@ class _SignalCodec:
 
 
 class GroupEncoder:
-    """Builds the data bytes of one parameter group from the state."""
+    """Builds the data bytes of one parameter group from the state.
+
+    The layout comes from the cantools message; packing is precompiled from it (every signal of the
+    project's DBC is little-endian and unsigned), with the bits no signal covers set to 1 exactly as
+    ``Message.encode(..., padding=True)`` does, at a fraction of its cost per frame.
+    """
 
     def __init__(self, message: cantools.database.Message, sensor_sigma: Mapping[str, float]) -> None:
         self.message = message
+        for signal in message.signals:
+            if signal.byte_order != "little_endian" or signal.is_signed or signal.is_float:
+                raise ValueError(f"{message.name}.{signal.name}: only little-endian unsigned signals pack")
         self.codecs = [
             _SignalCodec(
                 signal.name,
+                SOURCES.get(signal.name),
+                signal.start,
                 float(signal.scale),
                 float(signal.offset),
                 not_available(signal.length),
@@ -135,13 +147,18 @@ class GroupEncoder:
             )
             for signal in message.signals
         ]
+        covered = 0
+        for signal in message.signals:
+            covered |= ((1 << signal.length) - 1) << signal.start
+        self._padding = ((1 << (8 * message.length)) - 1) & ~covered
+        names = {signal.name for signal in message.signals}
+        self._fractions = [pair for pair in FRACTIONAL_EXTENSIONS.items() if set(pair) <= names]
 
     def raw_values(self, state: State, rng: np.random.Generator) -> dict[str, int]:
         raws: dict[str, int] = {}
         measured: dict[str, float] = {}
         for codec in self.codecs:
-            source = SOURCES.get(codec.name)
-            value = source(state) if source is not None else None
+            value = codec.source(state) if codec.source is not None else None
             if value is None or not math.isfinite(value):
                 raws[codec.name] = codec.na_raw
                 continue
@@ -150,13 +167,17 @@ class GroupEncoder:
             measured[codec.name] = value
             raw = round((value - codec.offset) / codec.scale)
             raws[codec.name] = min(max(raw, 0), codec.max_raw)
-        for fraction, whole in FRACTIONAL_EXTENSIONS.items():
-            if fraction in raws and whole in measured:
+        for fraction, whole in self._fractions:
+            if whole in measured:
                 raws[whole], raws[fraction] = _split_fraction(measured[whole] + 125.0)
         return raws
 
     def encode(self, state: State, rng: np.random.Generator) -> bytes:
-        return self.message.encode(self.raw_values(state, rng), scaling=False, padding=True, strict=False)
+        raws = self.raw_values(state, rng)
+        word = self._padding
+        for codec in self.codecs:
+            word |= raws[codec.name] << codec.start
+        return word.to_bytes(self.message.length, "little")
 
 
 @dataclass(frozen=True)

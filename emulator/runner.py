@@ -26,6 +26,7 @@ from fume_hil.j1939.transport import bam_frames
 
 G = 9.80665
 TRUTH_PERIOD_S = 0.1
+STATS_PERIOD_S = 1.0  # bus load and schedule lateness, published beside the truth
 
 
 @dataclass(frozen=True)
@@ -68,7 +69,7 @@ class RunSummary:
             f"simulated {self.sim_time_s:.1f} s in {self.wall_time_s:.1f} s "
             f"({self.sim_time_s / max(self.wall_time_s, 1e-9):.1f}x real time)",
             f"frames {self.frames} ({self.frames / max(self.sim_time_s, 1e-9):.0f}/s), "
-            f"bus load {100 * self.bus_load / bitrate:.1f} % of {bitrate // 1000} kbit/s (unstuffed), "
+            f"bus load {100 * self.bus_load / bitrate:.1f} % of {bitrate // 1000} kbit/s, "
             f"send errors {self.send_errors}",
             f"distance {self.distance_m / 1000:.2f} km, fuel {self.fuel_used_l:.2f} L, "
             f"speed trace RMS error {3.6 * self.speed_rms_error_mps:.2f} km/h",
@@ -149,6 +150,8 @@ class Emulation:
         speed_error_sq = 0.0
         wall_start = time.perf_counter()
         next_truth = 0.0
+        next_stats, stats_bits, stats_step = STATS_PERIOD_S, 0, 0
+        bitrate = settings.bus_profile.bitrate
         next_progress = 0.0
 
         for ecu in settings.bus_profile.ecus.values():
@@ -171,6 +174,14 @@ class Emulation:
                 if t >= next_truth - 1e-9:
                     truth.publish(t, self.truth())
                     next_truth += TRUTH_PERIOD_S
+                if t >= next_stats - 1e-9:
+                    stats = {"bus_load_pct": 100.0 * (frames.bits - stats_bits) / (bitrate * STATS_PERIOD_S)}
+                    if realtime:
+                        recent = lateness[stats_step : step + 1]
+                        stats["schedule_lateness_p99_ms"] = float(np.percentile(recent, 99))
+                    truth.publish(t, stats)
+                    next_stats += STATS_PERIOD_S
+                    stats_bits, stats_step = frames.bits, step + 1
                 if progress is not None and t >= next_progress:
                     progress(t, end)
                     next_progress += end / 20

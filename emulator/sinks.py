@@ -7,6 +7,7 @@ from pathlib import Path
 
 import can
 
+from fume_hil.can_bits import extended_frame_bits
 from fume_hil.streams import StreamPublisher
 from fume_hil.viz import RerunLog
 
@@ -45,18 +46,13 @@ class FrameSink:
         if self.log is not None:
             self.log.on_message_received(message)
         self.frames += 1
-        self.bits += frame_bits(len(data))
+        self.bits += extended_frame_bits(arbitration_id, data)
 
     def close(self) -> None:
         if self.log is not None:
             self.log.stop()
         if self.bus is not None:
             self.bus.shutdown()
-
-
-def frame_bits(dlc: int) -> int:
-    """Bits of an extended data frame before stuffing (SOF..IFS); stuffing adds ~5-10 % on J1939 data."""
-    return 67 + 8 * dlc
 
 
 class TruthSink:

@@ -10,6 +10,7 @@ import math
 import sys
 import threading
 import time
+from collections import deque
 from pathlib import Path
 
 import zenoh
@@ -35,20 +36,34 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 class _Board:
-    """Latest truth and estimate values, for the running table."""
+    """Latest estimates, and the recent truth to set beside them at the instant each describes."""
 
     def __init__(self) -> None:
         self.lock = threading.Lock()
-        self.latest: dict[tuple[str, str], Sample] = {}
+        self.estimates: dict[str, Sample] = {}
+        self.truth: dict[str, deque[Sample]] = {}
 
     def __call__(self, kind: str, sample: Sample) -> None:
         with self.lock:
-            self.latest[(kind, sample.name)] = sample
+            if kind == "estimate":
+                self.estimates[sample.name] = sample
+            elif kind == "truth":
+                self.truth.setdefault(sample.name, deque(maxlen=200)).append(sample)
 
-    def value(self, kind: str, name: str) -> float:
+    def row(self, names: tuple[str, ...]) -> list[tuple[float, float]]:
+        """(truth, estimate) per name; truth taken at the estimate's ``t_ref`` (a live receive time)."""
         with self.lock:
-            sample = self.latest.get((kind, name))
-        return sample.value if sample is not None else math.nan
+            pairs = []
+            for name in names:
+                estimate = self.estimates.get(name)
+                history = list(self.truth.get(name, ()))
+                if estimate is None or not history:
+                    pairs.append((history[-1].value if history else math.nan, math.nan))
+                    continue
+                at = float(estimate.extra.get("t_ref", estimate.t_sim))
+                truth = min(history, key=lambda sample: abs(sample.t_wall - at))
+                pairs.append((truth.value, estimate.value))
+            return pairs
 
 
 def run(args: argparse.Namespace) -> int:
@@ -107,10 +122,10 @@ def run(args: argparse.Namespace) -> int:
     try:
         while emulator.poll() is None:
             time.sleep(5.0)
+            (speed, _), (mass, mass_est), (grade, grade_est) = board.row(("speed_mps", "mass_kg", "grade"))
             print(
-                f"{time.monotonic() - started:10.0f} {3.6 * board.value('truth', 'speed_mps'):10.1f} "
-                f"{board.value('truth', 'mass_kg'):10.0f} {board.value('estimate', 'mass_kg'):10.0f} "
-                f"{100 * board.value('truth', 'grade'):9.2f}% {100 * board.value('estimate', 'grade'):9.2f}%",
+                f"{time.monotonic() - started:10.0f} {3.6 * speed:10.1f} {mass:10.0f} {mass_est:10.0f} "
+                f"{100 * grade:9.2f}% {100 * grade_est:9.2f}%",
                 flush=True,
             )
         wait_for(emulator, 30.0)

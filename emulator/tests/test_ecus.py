@@ -70,6 +70,14 @@ def test_quantized_values_round_trip_and_missing_signals_are_not_available():
     assert values["LongitudinalAcceleration"] == pytest.approx(specific_force, abs=0.05)
 
 
+def test_precompiled_packing_matches_cantools_encode_for_every_group():
+    for message in load_database().messages:
+        encoder = GroupEncoder(message, {})
+        raws = encoder.raw_values(STATE, np.random.default_rng(0))
+        expected = message.encode(raws, scaling=False, padding=True, strict=False)
+        assert encoder.encode(STATE, np.random.default_rng(0)) == expected, message.name
+
+
 def test_unused_bits_are_ones():
     _, data = _encode("EEC3")
     assert data[5:] == b"\xff\xff\xff"  # bytes 6-8 are not defined in our EEC3
