@@ -7,6 +7,7 @@ often, and how noisy each sensor is.
 
 from __future__ import annotations
 
+import math
 import tomllib
 from dataclasses import dataclass, field
 from functools import cache
@@ -36,19 +37,47 @@ class EcuProfile:
     address: int
     function: int
     identity: int
+    arbitrary_address_capable: bool = False
+    dtcs: tuple[tuple[int, int, int], ...] = ()  # (SPN, FMI, occurrence count) active from the start
 
 
 @dataclass(frozen=True)
 class MessageProfile:
     name: str
     ecu: str
-    period_s: float
+    period_s: float  # 0: sent only on request
     priority: int
+    drop_rate: float = 0.0  # share of this group's frames that never reach the bus
+    jitter_s: float = 0.0  # each frame leaves up to this much after its deadline
+    not_available: tuple[str, ...] = ()  # signals this truck's ECU does not have: sent as all ones
+
+    @property
+    def on_request(self) -> bool:
+        return self.period_s == 0
 
 
 @dataclass(frozen=True)
 class SensorProfile:
+    """How one measured signal departs from the truth, in the signal's physical unit."""
+
     noise_sigma: float = 0.0
+    bias: float = 0.0
+    scale_error: float = 0.0  # relative: 0.02 reads 2 % high
+    quantization: float = 0.0  # a step coarser than the SPN resolution (0 = the SPN's own)
+    latency_s: float = 0.0  # the value sent is this old
+    stuck_per_hour: float = 0.0  # how often the value freezes
+    stuck_s: float = 0.0  # and for how long
+    vibration_amplitude: float = 0.0  # structural vibration (accelerometers): a sine plus its noise
+    vibration_hz: float = 0.0
+    mount_pitch_deg: float = 0.0  # accelerometers: mounting pitch error
+
+
+@dataclass(frozen=True)
+class StressProfile:
+    """Filler traffic from other ECUs (proprietary-B groups) up to a target bus load."""
+
+    target_load: float
+    sources: tuple[int, ...]
 
 
 @dataclass(frozen=True)
@@ -58,6 +87,7 @@ class BusProfile:
     ecus: dict[str, EcuProfile]
     messages: dict[str, MessageProfile]
     sensors: dict[str, SensorProfile] = field(default_factory=dict)
+    stress: StressProfile | None = None
 
 
 def _read(name_or_path: str) -> tuple[str, dict[str, Any]]:
@@ -82,57 +112,162 @@ def _read(name_or_path: str) -> tuple[str, dict[str, Any]]:
 def _require(table: dict[str, Any], key: str, kind: type, where: str) -> Any:
     if key not in table:
         raise InputError(where, f"missing field {key!r}")
-    value = table[key]
+    return _typed(table[key], kind, f"{where}.{key}")
+
+
+def _optional(table: dict[str, Any], key: str, kind: type, where: str, default: Any) -> Any:
+    return _typed(table[key], kind, f"{where}.{key}") if key in table else default
+
+
+def _typed(value: Any, kind: type, where: str) -> Any:
     if kind is float and isinstance(value, int) and not isinstance(value, bool):
         value = float(value)
-    if not isinstance(value, kind) or isinstance(value, bool):
-        raise InputError(f"{where}.{key}", f"expected {kind.__name__}, got {value!r}")
+    if not isinstance(value, kind) or (isinstance(value, bool) and kind is not bool):
+        raise InputError(where, f"expected {kind.__name__}, got {value!r}")
+    if kind is float and not math.isfinite(value):
+        raise InputError(where, f"{value} is not finite")
+    return value
+
+
+def _no_unknown_keys(table: dict[str, Any], known: set[str], where: str) -> None:
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise InputError(where, f"unknown field(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})")
+
+
+def _share(value: float, where: str) -> float:
+    if not 0.0 <= value < 1.0:
+        raise InputError(where, f"{value} is not a share in [0, 1)")
     return value
 
 
 def load_bus_profile(name_or_path: str) -> BusProfile:
     """Load and check a bus profile; every problem is one :class:`InputError` line naming the field."""
     source, raw = _read(name_or_path)
+    _no_unknown_keys(raw, {"bus", "ecus", "messages", "sensors", "stress"}, source)
     database = load_database()
-    known_messages = {message.name for message in database.messages}
+    known_messages = {message.name: message for message in database.messages}
     bus = raw.get("bus", {})
     bitrate = _require(bus, "bitrate", int, f"{source}: bus")
     if bitrate not in (250_000, 500_000):
         raise InputError(f"{source}: bus.bitrate", f"{bitrate} is not a J1939 rate (250000 or 500000)")
-    ecus = {}
-    for name, table in raw.get("ecus", {}).items():
-        where = f"{source}: ecus.{name}"
-        address = _require(table, "address", int, where)
-        if not 0 <= address <= 0xFD:
-            raise InputError(f"{where}.address", f"{address} is not a claimable address (0..253)")
-        ecus[name] = EcuProfile(
-            name, address, _require(table, "function", int, where), _require(table, "identity", int, where)
-        )
+    ecus = {name: _ecu(name, table, f"{source}: ecus.{name}") for name, table in raw.get("ecus", {}).items()}
+    addresses = [ecu.address for ecu in ecus.values()]
+    if len(set(addresses)) != len(addresses):
+        raise InputError(f"{source}: ecus", "two ECUs share a source address")
     messages = {}
     for name, table in raw.get("messages", {}).items():
         where = f"{source}: messages.{name}"
         if name not in known_messages:
             raise InputError(where, f"no message {name!r} in {DBC_NAME}")
+        _no_unknown_keys(
+            table, {"ecu", "period_ms", "priority", "drop_rate", "jitter_ms", "not_available"}, where
+        )
         ecu = _require(table, "ecu", str, where)
         if ecu not in ecus:
             raise InputError(f"{where}.ecu", f"no ECU {ecu!r} in this profile")
         period_ms = _require(table, "period_ms", int, where)
-        if period_ms <= 0 or period_ms % 10:
-            raise InputError(f"{where}.period_ms", f"{period_ms} is not a positive multiple of 10 ms")
+        if period_ms < 0 or period_ms % 10:
+            raise InputError(
+                f"{where}.period_ms", f"{period_ms} is not 0 (on request) or a multiple of 10 ms"
+            )
         priority = _require(table, "priority", int, where)
         if not 0 <= priority <= 7:
             raise InputError(f"{where}.priority", f"{priority} is outside 0..7")
-        messages[name] = MessageProfile(name, ecu, period_ms / 1000.0, priority)
+        missing = tuple(_optional(table, "not_available", list, where, []))
+        signal_names = {signal.name for signal in known_messages[name].signals}
+        for signal in missing:
+            if signal not in signal_names:
+                raise InputError(f"{where}.not_available", f"{name} has no signal {signal!r}")
+        jitter_ms = _optional(table, "jitter_ms", float, where, 0.0)
+        if not 0.0 <= jitter_ms < 10.0:
+            raise InputError(f"{where}.jitter_ms", f"{jitter_ms} is outside 0..10 ms")
+        messages[name] = MessageProfile(
+            name,
+            ecu,
+            period_ms / 1000.0,
+            priority,
+            drop_rate=_share(_optional(table, "drop_rate", float, where, 0.0), f"{where}.drop_rate"),
+            jitter_s=jitter_ms / 1000.0,
+            not_available=missing,
+        )
     signals = {signal.name for message in database.messages for signal in message.signals}
     sensors = {}
     for name, table in raw.get("sensors", {}).items():
         where = f"{source}: sensors.{name}"
         if name not in signals:
             raise InputError(where, f"no signal {name!r} in {DBC_NAME}")
-        sigma = _require(table, "noise_sigma", float, where)
-        if sigma < 0:
-            raise InputError(f"{where}.noise_sigma", f"{sigma} is negative")
-        sensors[name] = SensorProfile(sigma)
+        sensors[name] = _sensor(table, where)
     if not messages:
         raise InputError(source, "no [messages] defined")
-    return BusProfile(source, bitrate, ecus, messages, sensors)
+    stress = _stress(raw["stress"], f"{source}: stress") if "stress" in raw else None
+    return BusProfile(source, bitrate, ecus, messages, sensors, stress)
+
+
+def _ecu(name: str, table: dict[str, Any], where: str) -> EcuProfile:
+    _no_unknown_keys(table, {"address", "function", "identity", "arbitrary_address_capable", "dtcs"}, where)
+    address = _require(table, "address", int, where)
+    if not 0 <= address <= 0xFD:
+        raise InputError(f"{where}.address", f"{address} is not a claimable address (0..253)")
+    dtcs = []
+    for index, entry in enumerate(_optional(table, "dtcs", list, where, [])):
+        if not (isinstance(entry, list) and len(entry) == 3 and all(isinstance(x, int) for x in entry)):
+            raise InputError(f"{where}.dtcs[{index}]", f"expected [SPN, FMI, count], got {entry!r}")
+        spn, fmi, count = entry
+        if not (0 <= spn < 1 << 19 and 0 <= fmi <= 31 and 0 <= count <= 126):
+            raise InputError(
+                f"{where}.dtcs[{index}]", f"{entry} is out of range (SPN < 2^19, FMI 0..31, count 0..126)"
+            )
+        dtcs.append((spn, fmi, count))
+    return EcuProfile(
+        name,
+        address,
+        _require(table, "function", int, where),
+        _require(table, "identity", int, where),
+        _optional(table, "arbitrary_address_capable", bool, where, False),
+        tuple(dtcs),
+    )
+
+
+_SENSOR_FIELDS = {
+    "noise_sigma",
+    "bias",
+    "scale_error",
+    "quantization",
+    "latency_ms",
+    "stuck_per_hour",
+    "stuck_s",
+    "vibration_amplitude",
+    "vibration_hz",
+    "mount_pitch_deg",
+}
+
+
+def _sensor(table: dict[str, Any], where: str) -> SensorProfile:
+    _no_unknown_keys(table, _SENSOR_FIELDS, where)
+    values = {key: _typed(value, float, f"{where}.{key}") for key, value in table.items()}
+    for key in (
+        "noise_sigma",
+        "quantization",
+        "latency_ms",
+        "stuck_per_hour",
+        "stuck_s",
+        "vibration_amplitude",
+    ):
+        if values.get(key, 0.0) < 0:
+            raise InputError(f"{where}.{key}", f"{values[key]} is negative")
+    if values.get("latency_ms", 0.0) > 1000.0:
+        raise InputError(f"{where}.latency_ms", f"{values['latency_ms']} is over one second")
+    latency = values.pop("latency_ms", 0.0) / 1000.0
+    return SensorProfile(latency_s=latency, **values)
+
+
+def _stress(table: dict[str, Any], where: str) -> StressProfile:
+    _no_unknown_keys(table, {"target_load", "sources"}, where)
+    target = _require(table, "target_load", float, where)
+    if not 0.0 < target <= 0.95:
+        raise InputError(f"{where}.target_load", f"{target} is outside (0, 0.95]")
+    sources = _require(table, "sources", list, where)
+    if not sources or not all(isinstance(x, int) and 0 <= x <= 0xFD for x in sources):
+        raise InputError(f"{where}.sources", f"expected a list of source addresses, got {sources!r}")
+    return StressProfile(target, tuple(sources))

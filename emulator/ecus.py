@@ -14,9 +14,11 @@ from dataclasses import dataclass
 import cantools
 import numpy as np
 
-from bus_profiles import BusProfile, load_database
-from fume_hil.j1939.ids import frame_id
-from fume_hil.j1939.raw import not_available, valid_max
+from bus_profiles import BusProfile, SensorProfile, load_database
+from emulator.sensors import SensorModel
+from fume_hil.j1939.ids import frame_id, split_id
+from fume_hil.j1939.raw import not_available as all_ones
+from fume_hil.j1939.raw import valid_max
 
 G = 9.80665
 State = Mapping[str, float]
@@ -86,11 +88,52 @@ SOURCES: dict[str, Source] = {
     "YawRate": lambda s: 0.0,
     "LateralAcceleration": lambda s: 0.0,
     "LongitudinalAcceleration": lambda s: s["accel_mps2"] + G * math.sin(math.atan(s["grade"])),
+    # ET1, EFL/P1, AMB: the thermal states and oil pressure the plant models, and the air around it.
+    "EngineCoolantTemperature": lambda s: s.get("coolant_temp_c"),
+    "EngineOilTemperature1": lambda s: s.get("oil_temp_c"),
+    "EngineFuelTemperature1": lambda s: s["ambient_temp_c"] + 15.0,
+    "EngineIntercoolerTemperature": lambda s: s["ambient_temp_c"] + 20.0,
+    "EngineOilPressure1": lambda s: s.get("oil_pressure_kpa"),
+    "EngineOilLevel": lambda s: 85.0,
+    "EngineCoolantLevel1": lambda s: 95.0,
+    "BarometricPressure": lambda s: 101.0,
+    "AmbientAirTemperature": lambda s: s["ambient_temp_c"],
+    "EngineIntake1AirTemperature": lambda s: s["ambient_temp_c"] + 8.0,
+    # SSI: a slope sensor reports the chassis pitch, nose up positive.
+    "PitchAngle": lambda s: math.degrees(math.atan(s["grade"])),
+    "RollAngle": lambda s: 0.0,
+    "PitchAngleFigureOfMerit": lambda s: 0.0,  # 0: fully functional
+    "RollAngleFigureOfMerit": lambda s: 0.0,
+    "PitchAndRollCompensated": lambda s: 1.0,
+    "RollAndPitchMeasurementLatency": lambda s: 10.0,
+    # HRW: every wheel at vehicle speed (no wheel slip in a longitudinal model).
+    **{
+        wheel: (lambda s: 3.6 * s["speed_mps"])
+        for wheel in (
+            "FrontAxleLeftWheelSpeed",
+            "FrontAxleRightWheelSpeed",
+            "RearAxleLeftWheelSpeed",
+            "RearAxleRightWheelSpeed",
+        )
+    },
+    # VD, HOURS, LFC1: odometer, hour meter and fuel totals the emulator accumulates.
+    "TripDistance": lambda s: s["distance_m"] / 1000.0,
+    "TotalVehicleDistance": lambda s: s["odometer_km"],
+    "EngineTotalHoursOfOperation": lambda s: s["engine_hours"],
+    "EngineTotalRevolutions": lambda s: s["engine_revolutions"],
+    "EngineTripFuel": lambda s: s["fuel_used_l"],
+    "EngineTotalFuelUsed": lambda s: s["total_fuel_l"],
+    # VW (one frame per axle, see Network) and CVW: what an on-board weighing system would report.
+    "AxleLocation": lambda s: s.get("axle_location"),
+    "AxleWeight": lambda s: s.get("axle_weight_kg"),
+    "PoweredVehicleWeight": lambda s: s["mass_kg"],
+    "GrossCombinationVehicleWeight": lambda s: s["mass_kg"],
     # EC1: the engine's published map: idle, four points of the full-load curve, high idle, reference.
     "EngineSpeedAtIdlePoint1": lambda s: s["idle_rpm"],
     "EnginePctTorqueAtIdlePoint1": lambda s: 100.0 * s["wot_nm_1"] / s["ref_torque_nm"],
     "EngineSpeedAtHighIdlePoint6": lambda s: s["governed_rpm"] + 150.0,
     "EngineReferenceTorque": lambda s: s["ref_torque_nm"],
+    "EngineMomentOfInertia": lambda s: s.get("engine_inertia_kgm2"),
     **{f"EngineSpeedAtPoint{k}": (lambda s, k=k: s[f"wot_rpm_{k}"]) for k in range(2, 6)},
     **{
         f"EnginePctTorqueAtPoint{k}": (lambda s, k=k: 100.0 * s[f"wot_nm_{k}"] / s["ref_torque_nm"])
@@ -118,7 +161,7 @@ class _SignalCodec:
     offset: float
     na_raw: int
     max_raw: int
-    sigma: float
+    sensor: SensorModel | None
 
 
 class GroupEncoder:
@@ -129,7 +172,12 @@ class GroupEncoder:
     ``Message.encode(..., padding=True)`` does, at a fraction of its cost per frame.
     """
 
-    def __init__(self, message: cantools.database.Message, sensor_sigma: Mapping[str, float]) -> None:
+    def __init__(
+        self,
+        message: cantools.database.Message,
+        sensors: Mapping[str, SensorProfile],
+        not_available: tuple[str, ...] = (),
+    ) -> None:
         self.message = message
         for signal in message.signals:
             if signal.byte_order != "little_endian" or signal.is_signed or signal.is_float:
@@ -137,16 +185,17 @@ class GroupEncoder:
         self.codecs = [
             _SignalCodec(
                 signal.name,
-                SOURCES.get(signal.name),
+                None if signal.name in not_available else SOURCES.get(signal.name),
                 signal.start,
                 float(signal.scale),
                 float(signal.offset),
-                not_available(signal.length),
+                all_ones(signal.length),
                 valid_max(signal.length),
-                sensor_sigma.get(signal.name, 0.0),
+                SensorModel(sensors[signal.name], phase=index) if signal.name in sensors else None,
             )
-            for signal in message.signals
+            for index, signal in enumerate(message.signals)
         ]
+        self._delayed = [codec for codec in self.codecs if codec.sensor and codec.sensor.needs_history]
         covered = 0
         for signal in message.signals:
             covered |= ((1 << signal.length) - 1) << signal.start
@@ -154,7 +203,14 @@ class GroupEncoder:
         names = {signal.name for signal in message.signals}
         self._fractions = [pair for pair in FRACTIONAL_EXTENSIONS.items() if set(pair) <= names]
 
-    def raw_values(self, state: State, rng: np.random.Generator) -> dict[str, int]:
+    def observe(self, t: float, state: State) -> None:
+        """Called every plant step: sensors with latency remember what they will send later."""
+        for codec in self._delayed:
+            value = codec.source(state) if codec.source is not None else None
+            if value is not None:
+                codec.sensor.observe(t, value)
+
+    def raw_values(self, state: State, rng: np.random.Generator, t: float = 0.0) -> dict[str, int]:
         raws: dict[str, int] = {}
         measured: dict[str, float] = {}
         for codec in self.codecs:
@@ -162,8 +218,8 @@ class GroupEncoder:
             if value is None or not math.isfinite(value):
                 raws[codec.name] = codec.na_raw
                 continue
-            if codec.sigma:
-                value += codec.sigma * rng.standard_normal()
+            if codec.sensor is not None:
+                value = codec.sensor.measure(t, value, state["grade"], rng)
             measured[codec.name] = value
             raw = round((value - codec.offset) / codec.scale)
             raws[codec.name] = min(max(raw, 0), codec.max_raw)
@@ -172,8 +228,11 @@ class GroupEncoder:
                 raws[whole], raws[fraction] = _split_fraction(measured[whole] + 125.0)
         return raws
 
-    def encode(self, state: State, rng: np.random.Generator) -> bytes:
-        raws = self.raw_values(state, rng)
+    def encode(self, state: State, rng: np.random.Generator, t: float = 0.0) -> bytes:
+        return self.pack(self.raw_values(state, rng, t))
+
+    def pack(self, raws: Mapping[str, int]) -> bytes:
+        """The data bytes for raw values, unused bits set to 1."""
         word = self._padding
         for codec in self.codecs:
             word |= raws[codec.name] << codec.start
@@ -181,54 +240,49 @@ class GroupEncoder:
 
 
 @dataclass(frozen=True)
-class PeriodicGroup:
+class Group:
+    """One parameter group an ECU sends: periodically (period_s > 0) or only when requested."""
+
     name: str
     pgn: int
+    ecu: str
     source_address: int
-    arbitration_id: int
+    priority: int
     period_s: float
     phase_s: float
     length: int
+    drop_rate: float
+    jitter_s: float
     encoder: GroupEncoder
 
+    @property
+    def arbitration_id(self) -> int:
+        return frame_id(self.pgn, self.source_address, self.priority)
 
-def build_groups(profile: BusProfile) -> list[PeriodicGroup]:
-    """The periodic groups of a bus profile, phased so that groups of one period do not all collide."""
+
+def build_groups(profile: BusProfile) -> list[Group]:
+    """The groups of a bus profile, phased so that groups of one period do not all collide."""
     database = load_database()
-    sigmas = {name: sensor.noise_sigma for name, sensor in profile.sensors.items()}
     groups = []
     for index, (name, entry) in enumerate(sorted(profile.messages.items())):
         message = database.get_message_by_name(name)
-        pgn = (message.frame_id >> 8) & 0x3FFFF
-        address = profile.ecus[entry.ecu].address
+        pgn = split_id(message.frame_id).pgn
         # Spread start times over the first period in 10 ms steps, as independent ECUs would be.
         slots = max(1, round(entry.period_s / 0.01))
         phase = (index * 3 % slots) * 0.01
         groups.append(
-            PeriodicGroup(
+            Group(
                 name,
                 pgn,
-                address,
-                frame_id(pgn, address, entry.priority),
+                entry.ecu,
+                profile.ecus[entry.ecu].address,
+                entry.priority,
                 entry.period_s,
                 phase,
                 message.length,
-                GroupEncoder(message, sigmas),
+                entry.drop_rate,
+                entry.jitter_s,
+                GroupEncoder(message, profile.sensors, entry.not_available),
             )
         )
     return groups
-
-
-def address_claim(name: int, address: int) -> tuple[int, bytes]:
-    """Address Claimed (PGN 60928) to global: the 64-bit NAME, little-endian."""
-    return frame_id(0xEE00, address, 6), name.to_bytes(8, "little")
-
-
-def ecu_name(function: int, identity: int, industry_group: int = 1, arbitrary_capable: bool = False) -> int:
-    """A J1939-81 NAME: identity (21 bits), manufacturer code 0 (unassigned), function, on-highway group."""
-    return (
-        (identity & 0x1FFFFF)
-        | (function & 0xFF) << 40
-        | (industry_group & 0x7) << 60
-        | int(arbitrary_capable) << 63
-    )

@@ -9,24 +9,35 @@ from __future__ import annotations
 
 import heapq
 import math
+import queue
+import threading
 import time
+from array import array
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import can
 import numpy as np
 
 from bus_profiles import BusProfile
 from emulator.cycles import DriveCycle
 from emulator.driver import Driver, NominalVehicle
-from emulator.ecus import address_claim, build_groups, ecu_name
+from emulator.network import Network, NetworkStats
 from emulator.plant.base import Plant
 from emulator.sinks import FrameSink, TruthSink
 from emulator.vehicles import VehicleProfile
-from fume_hil.j1939.transport import bam_frames
+from fume_hil.j1939.transport import TimedFrame
 
 G = 9.80665
 TRUTH_PERIOD_S = 0.1
 STATS_PERIOD_S = 1.0  # bus load and schedule lateness, published beside the truth
+STARTING_TOTALS = {
+    "ambient_temp_c": 20.0,
+    "engine_hours": 2150.0,
+    "engine_revolutions": 2150.0 * 60 * 1400,
+    "odometer_km": 48_213.0,
+    "total_fuel_l": 41_870.0,
+}
 
 
 @dataclass(frozen=True)
@@ -58,11 +69,29 @@ class RunSummary:
     fuel_used_l: float = 0.0
     distance_m: float = 0.0
     speed_rms_error_mps: float = 0.0
-    lateness_ms: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    lateness_ms: np.ndarray = field(default_factory=lambda: np.zeros(0))  # per frame, live runs
+    network: NetworkStats = field(default_factory=NetworkStats)
 
     @property
     def bus_load(self) -> float:
         return self.bits / max(self.sim_time_s, 1e-9)
+
+    def figures(self, bitrate: int) -> dict[str, float]:
+        figures = {
+            "sim_time_s": self.sim_time_s,
+            "wall_time_s": self.wall_time_s,
+            "frames": self.frames,
+            "bus_load": self.bus_load / bitrate,
+            "send_errors": self.send_errors,
+            "speed_rms_error_mps": self.speed_rms_error_mps,
+            "fuel_used_l": self.fuel_used_l,
+            "distance_m": self.distance_m,
+        }
+        if self.lateness_ms.size:
+            p50, p99 = np.percentile(self.lateness_ms, [50, 99])
+            figures |= {"lateness_p50_ms": p50, "lateness_p99_ms": p99}
+            figures["lateness_max_ms"] = float(self.lateness_ms.max())
+        return figures
 
     def describe(self, bitrate: int) -> str:
         lines = [
@@ -74,10 +103,19 @@ class RunSummary:
             f"distance {self.distance_m / 1000:.2f} km, fuel {self.fuel_used_l:.2f} L, "
             f"speed trace RMS error {3.6 * self.speed_rms_error_mps:.2f} km/h",
         ]
+        counters = dict(self.network.counters)
+        counters.update(self.network.transport_counters)
+        if counters:
+            lines.append("network: " + ", ".join(f"{key}={value}" for key, value in sorted(counters.items())))
+        for message in self.network.received:
+            lines.append(
+                f"received by transport: PGN {message.pgn:#06x} from {message.source:#04x}, "
+                f"{len(message.data)} bytes: {message.data.hex()}"
+            )
         if self.lateness_ms.size:
             p50, p99 = np.percentile(self.lateness_ms, [50, 99])
             lines.append(
-                f"schedule lateness p50 {p50:.3f} ms, p99 {p99:.3f} ms, max {self.lateness_ms.max():.3f} ms"
+                f"frame send lateness p50 {p50:.3f} ms, p99 {p99:.3f} ms, max {self.lateness_ms.max():.3f} ms"
             )
         return "\n".join(lines)
 
@@ -91,13 +129,17 @@ class Emulation:
         params["mass_kg"] = settings.mass_kg
         params["initial_speed_mps"] = settings.cycle.speed_at(0.0)
         self.parameters = params
-        plant.initialize(params)
+        # The profile describes the vehicle to the driver and the ECUs; the plant takes what it knows.
+        plant.initialize({name: value for name, value in params.items() if name in plant.parameter_names})
         self.names = plant.output_names
         self.state: dict[str, float] = dict(params)
         self.state.update(plant.read_dict())
         self.state.update(accel_pedal=0.0, brake_pedal=0.0, grade=settings.cycle.grade_at_distance(0.0))
+        # What the rest of the truck has accumulated before today's run (hour meter, odometer, fuel).
+        for key, value in STARTING_TOTALS.items():
+            self.state.setdefault(key, value)
         self.rng = np.random.default_rng(settings.seed)
-        self.groups = build_groups(settings.bus_profile)
+        self.network = Network(settings.bus_profile, self.rng)
         c1 = params["crr"] * settings.mass_kg * G
         self.driver = Driver(
             settings.cycle,
@@ -108,6 +150,7 @@ class Emulation:
                 0.5 * params["air_density"] * params["cda_m2"],
                 params["brake_max_force_n"],
             ),
+            plant=self.state,
         )
 
     def truth(self) -> dict[str, float]:
@@ -143,41 +186,37 @@ class Emulation:
         dt = settings.step_s
         end = settings.end_s
         steps = round(end / dt)
-        next_due = [group.phase_s for group in self.groups]
-        transport: list[tuple[float, int, int, bytes]] = []  # (due, order, id, data) of TP.DT still to send
-        self._tp_order = 0
-        lateness = np.empty(steps + 1) if realtime else np.empty(0)
+        outbox = _Outbox(frames, realtime)
+        inbox = _Inbox(frames.bus) if realtime and frames.bus is not None else None
+        tick_lateness = np.empty(steps + 1) if realtime else np.empty(0)
         speed_error_sq = 0.0
-        wall_start = time.perf_counter()
         next_truth = 0.0
         next_stats, stats_bits, stats_step = STATS_PERIOD_S, 0, 0
         bitrate = settings.bus_profile.bitrate
         next_progress = 0.0
+        network = self.network
 
-        for ecu in settings.bus_profile.ecus.values():
-            arbitration_id, data = address_claim(ecu_name(ecu.function, ecu.identity), ecu.address)
-            frames.emit(0.0, arbitration_id, data)
-
+        outbox.wall_start = time.perf_counter()
+        outbox.queue(0.0, network.start(0.0, self.state))
         step = 0
         try:
             for step in range(steps + 1):
                 t = step * dt
                 if realtime:
-                    delay = wall_start + t - time.perf_counter()
-                    if delay > 0:
-                        time.sleep(delay)
-                    lateness[step] = (time.perf_counter() - wall_start - t) * 1e3
-                self._emit_due(t, frames, next_due, transport)
-                while transport and transport[0][0] <= t + 1e-9:
-                    _, _, arbitration_id, data = heapq.heappop(transport)
-                    frames.emit(t, arbitration_id, data)
+                    outbox.sleep_until(t)
+                    tick_lateness[step] = (time.perf_counter() - outbox.wall_start - t) * 1e3
+                if inbox is not None:
+                    for arbitration_id, data in inbox.drain():
+                        outbox.queue(t, network.receive(arbitration_id, data, t, self.state))
+                outbox.queue(t, network.tick(t, self.state))
+                outbox.send_due(t)
                 if t >= next_truth - 1e-9:
                     truth.publish(t, self.truth())
                     next_truth += TRUTH_PERIOD_S
                 if t >= next_stats - 1e-9:
                     stats = {"bus_load_pct": 100.0 * (frames.bits - stats_bits) / (bitrate * STATS_PERIOD_S)}
                     if realtime:
-                        recent = lateness[stats_step : step + 1]
+                        recent = tick_lateness[stats_step : step + 1]
                         stats["schedule_lateness_p99_ms"] = float(np.percentile(recent, 99))
                     truth.publish(t, stats)
                     next_stats += STATS_PERIOD_S
@@ -190,38 +229,26 @@ class Emulation:
                 speed_error = settings.cycle.speed_at(t) - self.state["speed_mps"]
                 speed_error_sq += speed_error * speed_error
                 self._advance(t, dt)
+                network.observe(t + dt, self.state)
+                # Frames due inside this step (BAM packets, jittered groups) leave at their own time.
+                outbox.send_due(t + dt - 1e-9)
         except KeyboardInterrupt:
             pass
-        summary = RunSummary(
+        finally:
+            if inbox is not None:
+                inbox.close()
+        return RunSummary(
             sim_time_s=step * dt,
-            wall_time_s=time.perf_counter() - wall_start,
+            wall_time_s=time.perf_counter() - outbox.wall_start,
             frames=frames.frames,
             bits=frames.bits,
             send_errors=frames.send_errors,
             fuel_used_l=self.state["fuel_used_l"],
             distance_m=self.state["distance_m"],
             speed_rms_error_mps=math.sqrt(speed_error_sq / max(step, 1)),
-            lateness_ms=lateness[: step + 1] if realtime else lateness,
+            lateness_ms=np.asarray(outbox.lateness_ms, dtype=float),
+            network=network.stats,
         )
-        return summary
-
-    def _emit_due(self, t: float, frames: FrameSink, next_due: list[float], transport: list) -> None:
-        """Send every periodic group due at ``t``; long ones start a BAM whose DTs wait in ``transport``."""
-        for index, group in enumerate(self.groups):
-            if next_due[index] > t + 1e-9:
-                continue
-            next_due[index] += group.period_s
-            data = group.encoder.encode(self.state, self.rng)
-            if group.length <= 8:
-                frames.emit(t, group.arbitration_id, data)
-                continue
-            announce, *packets = bam_frames(group.pgn, data, group.source_address)
-            frames.emit(t, announce.arbitration_id, announce.data)
-            for packet in packets:
-                self._tp_order += 1
-                heapq.heappush(
-                    transport, (t + packet.delay_s, self._tp_order, packet.arbitration_id, packet.data)
-                )
 
     def _advance(self, t: float, dt: float) -> None:
         s = self.state
@@ -229,5 +256,75 @@ class Emulation:
         pedal, brake = self.driver.command(t, dt, s["speed_mps"], grade, self._max_wheel_force())
         self.plant.set_inputs(pedal, brake, grade)
         self.plant.step(dt)
+        fuel_before, distance_before = s["fuel_used_l"], s["distance_m"]
         s.update(zip(self.names, self.plant.read().tolist(), strict=True))
         s.update(accel_pedal=pedal, brake_pedal=brake, grade=grade)
+        rpm = s["engine_speed_rpm"]
+        if rpm > 0:
+            s["engine_hours"] += dt / 3600.0
+            s["engine_revolutions"] += rpm / 60.0 * dt
+        s["odometer_km"] += (s["distance_m"] - distance_before) / 1000.0
+        s["total_fuel_l"] += s["fuel_used_l"] - fuel_before
+
+
+class _Outbox:
+    """Frames waiting for their time: sent at it in real time, stamped with it into a log otherwise."""
+
+    def __init__(self, frames: FrameSink, realtime: bool) -> None:
+        self.frames = frames
+        self.realtime = realtime
+        self.wall_start = time.perf_counter()
+        self._heap: list[tuple[float, int, int, bytes]] = []
+        self._order = 0
+        self.lateness_ms = array("f")  # per frame sent live: how long after its deadline it left
+
+    def queue(self, t: float, timed: list[TimedFrame]) -> None:
+        for frame in timed:
+            self._order += 1  # keeps frames of one instant in the order they were made
+            heapq.heappush(self._heap, (t + frame.delay_s, self._order, frame.arbitration_id, frame.data))
+
+    def sleep_until(self, t: float) -> None:
+        delay = self.wall_start + t - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+
+    def send_due(self, until: float) -> None:
+        heap = self._heap
+        while heap and heap[0][0] <= until + 1e-9:
+            due, _, arbitration_id, data = heapq.heappop(heap)
+            if self.realtime:
+                self.sleep_until(due)
+                self.lateness_ms.append((time.perf_counter() - self.wall_start - due) * 1e3)
+            self.frames.emit(due, arbitration_id, data)
+
+
+class _Inbox:
+    """Frames other nodes put on the bus, read by a thread so the loop never blocks on the bus."""
+
+    def __init__(self, bus: can.BusABC) -> None:
+        self._bus = bus
+        self._queue: queue.SimpleQueue[tuple[int, bytes]] = queue.SimpleQueue()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._read, name="bus-reader", daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        while not self._stop.is_set():
+            try:
+                message = self._bus.recv(timeout=0.05)
+            except can.CanError:
+                continue
+            if message is not None and message.is_extended_id and not message.is_error_frame:
+                self._queue.put((message.arbitration_id, bytes(message.data)))
+
+    def drain(self) -> list[tuple[int, bytes]]:
+        items = []
+        while True:
+            try:
+                items.append(self._queue.get_nowait())
+            except queue.Empty:
+                return items
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=1.0)

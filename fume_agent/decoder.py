@@ -1,14 +1,17 @@
 """J1939 decoding: a PGN index over the project's DBC, not-available checks, and BAM reassembly.
 
-Messages are matched on PGN alone (priority and source address ignored), decoded raw with
-cantools, and each raw value is checked against the J1939 ranges before scaling, so not-available
-and error codes become ``None``. Malformed traffic is counted by reason, never raised.
+Messages are matched on PGN alone (priority and source address ignored), unpacked raw along the
+layout cantools loaded from the DBC, and each raw value is checked against the J1939 ranges before
+scaling, so not-available and error codes become ``None``. Malformed traffic is counted by reason,
+never raised.
 """
 
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Collection
 from dataclasses import dataclass
+from functools import lru_cache
 
 import can
 import cantools
@@ -33,20 +36,43 @@ class Decoded:
 @dataclass(frozen=True)
 class _Layout:
     message: cantools.database.Message
-    signals: tuple[tuple[str, float, float, int], ...]  # name, scale, offset, largest valid raw
+    # name, start bit, mask, scale, offset, largest valid raw value
+    signals: tuple[tuple[str, int, int, float, float, int], ...]
+    wanted: bool
+
+
+# A bus carries a few hundred distinct identifiers: remember their split instead of redoing it per frame.
+_split_id = lru_cache(maxsize=4096)(split_id)
 
 
 class J1939Decoder:
-    def __init__(self, database: cantools.database.Database | None = None) -> None:
+    """``wanted`` names the groups to unpack (default: all); others are still length-checked and
+    counted, so a consumer that reads a few groups does not pay for decoding the rest."""
+
+    def __init__(
+        self, database: cantools.database.Database | None = None, wanted: Collection[str] | None = None
+    ) -> None:
         database = database or load_database()
         self._index: dict[int, _Layout] = {}
         for message in database.messages:
             pgn = split_id(message.frame_id).pgn
+            for signal in message.signals:
+                if signal.byte_order != "little_endian" or signal.is_signed or signal.is_float:
+                    raise ValueError(
+                        f"{message.name}.{signal.name}: only little-endian unsigned signals unpack"
+                    )
             signals = tuple(
-                (signal.name, float(signal.scale), float(signal.offset), valid_max(signal.length))
+                (
+                    signal.name,
+                    signal.start,
+                    (1 << signal.length) - 1,
+                    float(signal.scale),
+                    float(signal.offset),
+                    valid_max(signal.length),
+                )
                 for signal in message.signals
             )
-            self._index[pgn] = _Layout(message, signals)
+            self._index[pgn] = _Layout(message, signals, wanted is None or message.name in wanted)
         self.bam = BamReceiver()
         self.counters: Counter[str] = Counter()
 
@@ -63,7 +89,7 @@ class J1939Decoder:
         if not frame.is_extended_id or frame.is_remote_frame:
             counters["not_j1939"] += 1
             return None
-        fid = split_id(frame.arbitration_id)
+        fid = _split_id(frame.arbitration_id)
         pgn = fid.pgn
         data = bytes(frame.data)
         if pgn == PGN_TP_CM:
@@ -82,16 +108,21 @@ class J1939Decoder:
         if len(data) != layout.message.length:
             self.counters[f"bad_length_{layout.message.name}"] += 1
             return None
-        raw = layout.message.decode(data, decode_choices=False, scaling=False)
+        if not layout.wanted:
+            self.counters["not_wanted"] += 1
+            return None
+        # The layout is the DBC's as cantools loaded it; unpacking it directly is ~4x cheaper than
+        # Message.decode and gives the same raw values (tested), which the J1939 ranges need anyway.
+        word = int.from_bytes(data, "little")
         values: dict[str, float | None] = {}
-        for name, scale, offset, largest in layout.signals:
-            value = raw[name]
-            values[name] = value * scale + offset if 0 <= value <= largest else None
+        for name, start, mask, scale, offset, largest in layout.signals:
+            raw = (word >> start) & mask
+            values[name] = raw * scale + offset if raw <= largest else None
         self.counters["decoded"] += 1
         return Decoded(layout.message.name, pgn, source, timestamp, values)
 
     def malformed(self) -> int:
-        good = ("frames", "decoded", "network_management", "tp_bam_complete")
+        good = ("frames", "decoded", "network_management", "tp_bam_complete", "not_wanted")
         counts = dict(self.counters)
         counts.update(self.bam.counters)
         return sum(

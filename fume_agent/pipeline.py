@@ -27,17 +27,23 @@ from fume_agent.tvr import tvr_window_init, tvr_window_update
 
 G = 9.80665
 SPEED_PERIOD_S = 0.1  # CCVS1
-TVR_BATCH = 5  # speed samples per TVR call: fewer, larger calls for 0.5 s of extra latency
+TVR_BATCH = 5  # speed samples per TVR solve: one solve per 0.5 s of speed instead of five
 MIN_SPEED_MPS = 3.0
-MIN_FORCE_N = 500.0
+MIN_EXCITATION_MPS2 = 0.2  # tractive force per prior mass: below it F and rolling drag look alike
 GUARD_S = 0.5  # braking, shifting or a converter unlocked this close to a sample rules it out
 SETTLE_S = 1.5  # ...and for this long after: a 0.4 s torque gap is too short for a 10 Hz derivative
 MAX_ACCEL_DISAGREEMENT = 0.15  # m/s²: TVR dv/dt against accelerometer less gravity
+# In the lowest gears the engine's inertia, seen through the ratio, outweighs the truck several
+# times over; correcting for it would then amplify every error in dv/dt, so those samples teach nothing.
+MAX_ENGINE_INERTIA_SHARE = 0.3
 
 
 @dataclass(frozen=True)
 class AgentConfig:
     driveline_efficiency: float = 0.90
+    wheel_rotating_mass_kg: float = (
+        0.0  # J_w / r²: the force balance sees it as mass; reported mass excludes it
+    )
     prior_mass_kg: float = 10_000.0
     # Lighter regularisation than TVR's RMS-optimal default: a derivative that rounds off the
     # peaks after each shift is correlated with the tractive force and biases the mass high
@@ -69,12 +75,13 @@ class Pipeline:
         self.grade = History()
         self.specific_force = History()
         self.reference_torque_nm: float | None = None
+        self.engine_inertia_kgm2 = 0.0
         self._speed_t: list[float] = []
         self._speed_v: list[float] = []
         self._tvr = tvr_window_init()
         self._grade_input: list[tuple[float, float, bool]] = []  # (t, value, is_speed), in arrival order
         self._grade_filter = grade_filter_init()
-        self._rls = rls_init(prior_mass_kg=self.config.prior_mass_kg)
+        self._rls = rls_init(prior_mass_kg=self.config.prior_mass_kg + self.config.wheel_rotating_mass_kg)
         self.newest_frame_time = -math.inf
         self.samples = 0
         self.accepted = 0
@@ -103,6 +110,8 @@ class Pipeline:
     def _on_ec1(self, t: float, v: dict[str, float | None]) -> None:
         if v["EngineReferenceTorque"]:
             self.reference_torque_nm = v["EngineReferenceTorque"]
+        if v["EngineMomentOfInertia"] is not None:
+            self.engine_inertia_kgm2 = v["EngineMomentOfInertia"]
 
     def _on_etc1(self, t: float, v: dict[str, float | None]) -> None:
         # A state the transmission cannot report counts against using the sample.
@@ -150,6 +159,7 @@ class Pipeline:
             self._tvr,
             dt=SPEED_PERIOD_S,
             alpha=self.config.tvr_alpha,
+            solve_each_sample=False,
         )
         self._speed_t.clear()
         self._speed_v.clear()
@@ -164,10 +174,11 @@ class Pipeline:
         grade = self.grade.at(t + SMOOTHING_LAG_S)
         if grade is None or not (math.isfinite(accel) and math.isfinite(speed)):
             return None
-        force = self._tractive_force(t, speed)
+        force = self._tractive_force(t, speed, accel)
         valid = (
             force is not None
-            and force > MIN_FORCE_N
+            and self._engine_inertia_share(t, speed) <= MAX_ENGINE_INERTIA_SHARE
+            and force > MIN_EXCITATION_MPS2 * self.config.prior_mass_kg
             and speed > MIN_SPEED_MPS
             and not self.braking.any_above(t - GUARD_S, t + GUARD_S, 0.5)
             and not self.shifting.any_above(t - SETTLE_S, t + GUARD_S, 0.5)
@@ -175,6 +186,14 @@ class Pipeline:
             and self._derivative_agrees(t, accel, grade)
         )
         return t, accel, speed, grade, math.nan if force is None else force, valid
+
+    def _engine_inertia_share(self, t: float, speed: float) -> float:
+        """J_e·(ω/v)² over the prior mass: how much of the inertia is the engine's at this ratio."""
+        rpm = self.engine_rpm.at(t)
+        if rpm is None or speed <= 0:
+            return math.inf
+        ratio = rpm * (2 * math.pi / 60) / speed
+        return self.engine_inertia_kgm2 * ratio * ratio / self.config.prior_mass_kg
 
     def _derivative_agrees(self, t: float, accel: float, grade: float) -> bool:
         """Whether dv/dt from TVR matches the accelerometer less gravity (where there is one)."""
@@ -186,10 +205,10 @@ class Pipeline:
     def _estimate(self, rows: list[tuple[float, float, float, float, float, bool]]) -> None:
         t, accel, speed, grade, force, valid = (np.array(column) for column in zip(*rows, strict=True))
         phi = regressor(np.nan_to_num(force), speed, np.sin(np.arctan(grade)))
-        track, self._rls = rls_update(phi, accel, valid.astype(bool), self._rls)
+        _, self._rls = rls_update(phi, accel, valid.astype(bool), self._rls)
         self.samples += len(t)
         self.accepted += int(valid.sum())
-        estimate = physical(self._rls)
+        estimate = physical(self._rls, self.config.wheel_rotating_mass_kg)
         newest = self.newest_frame_time
         for i in range(len(t)):
             ti = float(t[i])
@@ -197,14 +216,18 @@ class Pipeline:
             self.emit(Estimate("speed_mps", float(speed[i]), newest, ti))
             self.emit(Estimate("grade", float(grade[i]), newest, ti))
         ti = float(t[-1])
-        mass = 1.0 / track[-1, 0] if track[-1, 0] > 0 else math.nan
-        self.emit(Estimate("mass_kg", mass, newest, ti, estimate.mass_ci95))
+        self.emit(Estimate("mass_kg", estimate.mass_kg, newest, ti, estimate.mass_ci95))
         self.emit(Estimate("c1_n", estimate.c1_n, newest, ti))
         self.emit(Estimate("c2_n_per_mps", estimate.c2_n_per_mps, newest, ti))
         self.emit(Estimate("c3_n_per_mps2", estimate.c3_n_per_mps2, newest, ti))
         self.emit(Estimate("g_mps2", estimate.g_mps2, newest, ti))
 
-    def _tractive_force(self, t: float, speed: float) -> float | None:
+    def _tractive_force(self, t: float, speed: float, accel: float) -> float | None:
+        """Force at the wheels that accelerates the vehicle's translating and wheel masses.
+
+        Locked in gear the engine turns at ω = k·v with k = ω/v, so accelerating its inertia takes
+        J_e·k²·a of the wheel force: that part is taken off here, from SPN 1794 and the measured k.
+        """
         if self.reference_torque_nm is None or speed < 0.5:
             return None
         pct = self.torque_pct.mean(t - 0.05, t + 0.05)
@@ -213,7 +236,12 @@ class Pipeline:
             return None
         friction = self.friction.at(rpm)
         torque = (pct - friction) / 100.0 * self.reference_torque_nm
-        return torque * rpm * (2 * math.pi / 60) * self.config.driveline_efficiency / speed
+        omega = rpm * (2 * math.pi / 60)
+        ratio = omega / speed
+        return (
+            torque * ratio * self.config.driveline_efficiency
+            - self.engine_inertia_kgm2 * ratio * ratio * accel
+        )
 
     def finish(self) -> None:
         """Process speed samples still waiting for a TVR batch (end of a recording)."""
@@ -221,6 +249,7 @@ class Pipeline:
             self._differentiate()
 
 
+WANTED_GROUPS = frozenset(("EEC1", "EEC3", "EC1", "ETC1", "EBC1", "VDC2", "CCVS1"))
 _HANDLERS: dict[str, Callable[[Pipeline, float, dict[str, float | None]], None]] = {
     "EEC1": Pipeline._on_eec1,
     "EEC3": Pipeline._on_eec3,

@@ -179,6 +179,7 @@ def tvr_window_update(
     eps: float = DEFAULT_EPS,
     max_iter: int = 200,
     tol: float = 1e-6,
+    solve_each_sample: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, TvrWindowState]:
     """Append samples, return ``(t_out, a_out, s_out, new_state)`` for samples now ``lag_s`` old.
 
@@ -192,6 +193,12 @@ def tvr_window_update(
     into calls.  ``t_out`` are the input times; a window whose solve did not converge emits NaN
     rather than an unconverged estimate.  ``max_iter`` defaults higher than in ``tvr_diff``:
     window solves are cheap and a few (on 0.5 km/h quantisation ~15 %) need 50-65 iterations.
+
+    ``solve_each_sample=False`` solves once per call, on the window ending at its newest sample,
+    and emits every sample due by then from that one solve: a call of k samples costs one solve
+    instead of k, and each sample is emitted with at least ``lag_s`` (up to ``lag_s`` plus the
+    call's span) of data after it. The output then depends on how samples are batched, which is
+    deterministic for a caller that batches by count, as the agent does.
     """
     t = _as_signal("t", t)
     y = _as_signal("y", y)
@@ -231,7 +238,8 @@ def tvr_window_update(
     t_emitted = state.t_emitted
     # Every new grid point, bridged ones included, is an arrival: a sample pending before a
     # dropout is then still emitted from a window that contains it.
-    for i in range(state.t.size, buf_t.size):
+    arrivals = range(state.t.size, buf_t.size) if solve_each_sample else range(buf_t.size - 1, buf_t.size)
+    for i in arrivals:
         t_now = buf_t[i]
         first = np.searchsorted(buf_t, t_emitted, side="right")
         stop = np.searchsorted(buf_t, t_now - state.lag_s, side="right")

@@ -12,31 +12,46 @@ CRC15_POLY = 0x4599  # x^15 + x^14 + x^10 + x^8 + x^7 + x^4 + x^3 + 1
 TRAILER_BITS = 13  # CRC delimiter, ACK slot, ACK delimiter, 7 EOF, 3 intermission: never stuffed
 
 
+def _crc15_table() -> tuple[int, ...]:
+    table = []
+    for byte in range(256):
+        crc = byte << 7
+        for _ in range(8):
+            crc = ((crc << 1) ^ CRC15_POLY) if crc & 0x4000 else crc << 1
+            crc &= 0x7FFF
+        table.append(crc)
+    return tuple(table)
+
+
+_CRC15_TABLE = _crc15_table()
+
+
 def _crc15(bits: str) -> int:
+    """CAN's CRC-15 of a bit string: the leading bits one at a time, then a byte at a time by table."""
+    head = len(bits) % 8
     crc = 0
-    for bit in bits:
-        feedback = (crc >> 14) ^ (bit == "1")
-        crc = (crc << 1) & 0x7FFF
-        if feedback:
-            crc ^= CRC15_POLY
+    for bit in bits[:head]:
+        crc = ((crc << 1) ^ CRC15_POLY if ((crc >> 14) ^ (bit == "1")) else crc << 1) & 0x7FFF
+    body = int(bits[head:], 2) if len(bits) > head else 0
+    for byte in body.to_bytes((len(bits) - head) // 8, "big") if len(bits) > head else b"":
+        crc = ((crc << 8) & 0x7FFF) ^ _CRC15_TABLE[((crc >> 7) ^ byte) & 0xFF]
     return crc
 
 
 def _stuff_bits(bits: str) -> int:
     """Stuff bits a transmitter inserts: after five equal bits, one of the opposite level, which
-    itself counts towards the next run."""
+    itself counts towards the next run. Runs are found with str.find rather than bit by bit."""
     inserted = 0
-    run_level, run_length = "", 0
-    for bit in bits:
-        if bit == run_level:
-            run_length += 1
-        else:
-            run_level, run_length = bit, 1
-        if run_length == 5:
-            inserted += 1
-            run_level = "1" if bit == "0" else "0"
-            run_length = 1
-    return inserted
+    position = 0
+    while True:
+        zeros, ones = bits.find("00000", position), bits.find("11111", position)
+        if zeros < 0 and ones < 0:
+            return inserted
+        start = ones if zeros < 0 or 0 <= ones < zeros else zeros
+        end = start + 5
+        bits = bits[:end] + ("1" if bits[start] == "0" else "0") + bits[end:]
+        inserted += 1
+        position = end  # the stuffed bit opens the next run
 
 
 @lru_cache(maxsize=16384)

@@ -25,9 +25,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "demo", help="full emulator + agent run, estimates against truth", description=__doc__
     )
     parser.add_argument("--bus", help="bus spec (default: socketcan:vcan0 if present, else udp_multicast)")
-    parser.add_argument("--cycle", default="hhddt_transient")
-    parser.add_argument("--route", default="epa_55mph", help="road grade profile (default epa_55mph)")
-    parser.add_argument("--route-start-m", type=float, default=1000.0, help="start this far into the route")
+    parser.add_argument(
+        "--cycle", default="vecto_regional", help="drive cycle (default: VECTO regional, graded)"
+    )
     parser.add_argument("--payload-kg", type=float, default=1500.0)
     parser.add_argument("--duration", type=float, default=180.0, help="seconds of real time (default 180)")
     parser.add_argument("--seed", type=int, default=7)
@@ -96,10 +96,6 @@ def run(args: argparse.Namespace) -> int:
             "lmtv",
             "--cycle",
             args.cycle,
-            "--route",
-            args.route,
-            "--route-start-m",
-            str(args.route_start_m),
             "--payload-kg",
             str(args.payload_kg),
             "--bus",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import signal
 import sys
 from pathlib import Path
@@ -31,6 +32,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--truth", type=Path, help="write the truth stream to a JSON Lines file")
     parser.add_argument("--vehicle-id", help="zenoh vehicle id (default: the profile's id)")
     parser.add_argument("--quiet", action="store_true", help="no progress output")
+    parser.add_argument(
+        "--summary-json", type=Path, help="write the run's figures (frames, load, lateness) as JSON"
+    )
     add_zenoh_arguments(parser)
     add_rerun_arguments(parser)
     parser.set_defaults(func=run)
@@ -74,6 +78,10 @@ def run(args: argparse.Namespace) -> int:
 
     # Open everything that can fail on bad input before anything is written.
     try:
+        plant = open_plant(args.plant)
+    except ValueError as err:
+        raise InputError("--plant", str(err)) from None
+    try:
         log = open_log_writer(args.record) if args.record else None
     except ValueError as err:
         raise InputError("--record", str(err)) from None
@@ -94,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     try:
-        with open_plant(args.plant) as plant:
+        with plant:
             emulation = Emulation(settings, plant)
             progress = None if args.quiet or not args.afap else _progress
             summary = emulation.run(frames, truth, realtime=not args.afap, progress=progress)
@@ -105,6 +113,8 @@ def run(args: argparse.Namespace) -> int:
             session.close()
     if not args.quiet:
         print(summary.describe(bus_profile.bitrate), file=sys.stderr)
+    if args.summary_json:
+        args.summary_json.write_text(json.dumps(summary.figures(bus_profile.bitrate), indent=1))
     return 0
 
 

@@ -1,7 +1,8 @@
 """Vehicle plants behind one seam (Plant), opened from a spec string like python-can opens buses.
 
-Specs: "builtin" (the project's FumeTruck FMU, built and cached on first use) and
-"fmu:/path/to/model.fmu" (any FMI 2.0 co-simulation FMU, bound by identical variable names).
+Specs: "builtin" (the project's FumeTruck FMU, built and cached on first use),
+"fmu:/path/to/model.fmu" (any FMI 2.0 co-simulation FMU, bound by identical variable names) and
+"mapping:/path/to/model.toml" (a third-party FMU bound by a mapping file, see emulator.plant.mapping).
 """
 
 from __future__ import annotations
@@ -32,7 +33,20 @@ def _open_fmu(arg: str) -> Plant:
     return FmuPlant(path)
 
 
-BACKENDS: dict[str, Callable[[str], Plant]] = {"builtin": _open_builtin, "fmu": _open_fmu}
+def _open_mapped(arg: str) -> Plant:
+    if not arg:
+        raise ValueError("plant spec 'mapping:' needs a mapping file, e.g. 'mapping:/path/to/truck.toml'")
+    from emulator.plant.mapping import load_mapping
+
+    fmu, mapping = load_mapping(Path(arg).expanduser())
+    return FmuPlant(fmu, mapping)
+
+
+BACKENDS: dict[str, Callable[[str], Plant]] = {
+    "builtin": _open_builtin,
+    "fmu": _open_fmu,
+    "mapping": _open_mapped,
+}
 """Spec scheme -> opener taking the text after the first ':'."""
 
 
@@ -40,5 +54,5 @@ def open_plant(spec: str = "builtin") -> Plant:
     scheme, _, arg = spec.partition(":")
     opener = BACKENDS.get(scheme)
     if opener is None:
-        raise ValueError(f"unknown plant spec {spec!r}: expected 'builtin' or 'fmu:<path>'")
+        raise ValueError(f"unknown plant spec {spec!r}: expected 'builtin', 'fmu:<path>' or 'mapping:<path>'")
     return opener(arg)

@@ -17,6 +17,11 @@ class Plant(ABC):
     output_names: tuple[str, ...]
     """Names of the values `read` returns, in that order."""
 
+    @property
+    @abstractmethod
+    def parameter_names(self) -> frozenset[str]:
+        """The vehicle-profile parameters this plant takes."""
+
     @abstractmethod
     def initialize(self, parameters: dict[str, float], start_time: float = 0.0) -> None:
         """Apply `parameters` and (re)initialize the model state at `start_time`."""

@@ -56,9 +56,10 @@ class VariableMapping:
 
     inputs: dict[str, str]
     """Must map each of PLANT_INPUTS."""
-    outputs: dict[str, str]
-    """Its keys, in order, become the plant's output_names."""
+    outputs: dict[str, str | float]
+    """Its keys, in order, become the plant's output_names; a number stands for what the model lacks."""
     parameters: dict[str, str]
+    """Vehicle-profile parameters the FMU takes; others describe the vehicle to the emulator only."""
 
     @classmethod
     def identity(cls, model_description: ModelDescription) -> VariableMapping:
@@ -101,16 +102,19 @@ class FmuPlant(Plant):
         if missing:
             raise ValueError(f"{self._path}: the variable mapping lacks the input(s) {', '.join(missing)}")
         inputs = bind("input", mapping.inputs, "input")
-        outputs = bind("output", mapping.outputs, "output")
+        outputs = bind("output", {k: v for k, v in mapping.outputs.items() if isinstance(v, str)}, "output")
+        constants = {k: float(v) for k, v in mapping.outputs.items() if not isinstance(v, str)}
         self._parameters = bind("parameter", mapping.parameters, "parameter")
 
         # Pre-resolved ctypes arrays: the per-step calls then allocate nothing.
         self._in_vr = (ctypes.c_uint * 3)(*(inputs[name].valueReference for name in PLANT_INPUTS))
         self._in_val = (ctypes.c_double * 3)()
-        self.output_names = tuple(outputs)
+        # Variables first, then constants: one getReal fills the front of the output array.
+        self.output_names = (*outputs, *constants)
         self._n_out = len(outputs)
         self._out_vr = (ctypes.c_uint * self._n_out)(*(v.valueReference for v in outputs.values()))
-        self._out = np.zeros(self._n_out)
+        self._out = np.zeros(len(self.output_names))
+        self._out[self._n_out :] = list(constants.values())
         self._out_c = np.ctypeslib.as_ctypes(self._out)
         self._par_vr = (ctypes.c_uint * 1)()
         self._par_val = (ctypes.c_double * 1)()
@@ -127,6 +131,10 @@ class FmuPlant(Plant):
         self._time = 0.0
         self._initialized = False
         self._closed = False
+
+    @property
+    def parameter_names(self) -> frozenset[str]:
+        return frozenset(self._parameters)
 
     @property
     def time(self) -> float:

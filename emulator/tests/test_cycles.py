@@ -135,4 +135,5 @@ def test_scalar_lookups_agree_with_numpy_interpolation():
     for t in rng.uniform(-10, cycle.duration_s + 10, 200):
         assert cycle.speed_at(t) == pytest.approx(np.interp(t, cycle.time_s, cycle.speed_mps))
     for d in rng.uniform(-10, cycle.road_distance_m[-1] + 10, 200):
-        assert cycle.grade_at_distance(d) == pytest.approx(np.interp(d, cycle.road_distance_m, cycle.road_grade))
+        expected = np.interp(d, cycle.road_distance_m, cycle.road_grade)
+        assert cycle.grade_at_distance(d) == pytest.approx(expected)

@@ -5,38 +5,29 @@ import math
 import numpy as np
 import pytest
 
-from bus_profiles import load_bus_profile, load_database
-from emulator.ecus import GroupEncoder, address_claim, build_groups, ecu_name
+from bus_profiles import SensorProfile, load_bus_profile, load_database
+from emulator.ecus import GroupEncoder, build_groups
 from fume_agent.decoder import J1939Decoder
 from fume_hil.j1939 import split_id
 from fume_hil.j1939.transport import bam_frames
 
-STATE = {
-    "accel_pedal": 0.42,
-    "brake_pedal": 0.0,
-    "driver_demand_pct": 55.0,
-    "indicated_torque_pct": 47.3,
-    "engine_speed_rpm": 1612.375,
-    "max_available_pct": 96.0,
-    "friction_torque_pct": 7.0,
-    "speed_mps": 12.5,
-    "lockup_engaged": 1.0,
-    "shift_in_progress": 0.0,
-    "wheel_radius_m": 0.565,
-    "final_drive": 9.06,
-    "gear": 4.0,
-    "gear_ratio": 1.41,
-    "fuel_rate_lph": 31.2,
-    "fuel_used_l": 2.0,
-    "distance_m": 5000.0,
-    "accel_mps2": 0.31,
-    "grade": 0.02,
-    "idle_rpm": 700.0,
-    "governed_rpm": 2600.0,
-    "ref_torque_nm": 1108.0,
-    **{f"wot_rpm_{k}": 700.0 + 300 * k for k in range(1, 7)},
-    **{f"wot_nm_{k}": 600.0 + 50 * k for k in range(1, 7)},
-}
+STATE: dict[str, float] = {}
+
+
+@pytest.fixture(autouse=True)
+def _state(truck_state):
+    STATE.clear()
+    STATE.update(truck_state)
+    STATE.update(
+        accel_pedal=0.42,
+        indicated_torque_pct=47.3,
+        engine_speed_rpm=1612.375,
+        speed_mps=12.5,
+        accel_mps2=0.31,
+        grade=0.02,
+        gear=4.0,
+        gear_ratio=1.41,
+    )
 
 
 def _frame(arbitration_id, data, timestamp=0.0):
@@ -45,9 +36,9 @@ def _frame(arbitration_id, data, timestamp=0.0):
     return can.Message(arbitration_id=arbitration_id, data=data, is_extended_id=True, timestamp=timestamp)
 
 
-def _encode(name, sigma=None):
+def _encode(name, sensors=None):
     message = load_database().get_message_by_name(name)
-    return message, GroupEncoder(message, sigma or {}).encode(STATE, np.random.default_rng(1))
+    return message, GroupEncoder(message, sensors or {}).encode(STATE, np.random.default_rng(1))
 
 
 def test_quantized_values_round_trip_and_missing_signals_are_not_available():
@@ -85,7 +76,7 @@ def test_unused_bits_are_ones():
 
 def test_noise_is_seeded_and_reproducible():
     message = load_database().get_message_by_name("CCVS1")
-    encoder = GroupEncoder(message, {"WheelBasedVehicleSpeed": 0.5})
+    encoder = GroupEncoder(message, {"WheelBasedVehicleSpeed": SensorProfile(noise_sigma=0.5)})
     first = [encoder.encode(STATE, rng) for rng in [np.random.default_rng(7)] for _ in range(5)]
     second = [encoder.encode(STATE, rng) for rng in [np.random.default_rng(7)] for _ in range(5)]
     assert first == second and len(set(first)) > 1
@@ -108,5 +99,3 @@ def test_profile_groups_have_the_profile_rates_and_addresses():
     assert groups["EEC1"].period_s == 0.02 and split_id(groups["EEC1"].arbitration_id).priority == 3
     assert groups["EBC1"].source_address == 0x0B and groups["ETC1"].source_address == 0x03
     assert groups["EC1"].length == 40
-    arbitration_id, payload = address_claim(ecu_name(function=0, identity=0x1F001), 0x00)
-    assert arbitration_id == 0x18EEFF00 and payload[5] == 0 and payload[7] >> 4 == 1

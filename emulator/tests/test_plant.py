@@ -42,15 +42,6 @@ def params(**overrides: float) -> dict[str, float]:
     return {**LMTV.parameters_for(PAYLOAD_KG), **overrides}
 
 
-def road_load(p: dict[str, float], v: float, grade: float = 0.0) -> float:
-    """C1 + C2 v + C3 v^2 + m g sin a, from the profile numbers, independent of the FMU."""
-    alpha = math.atan(grade)
-    m = p["mass_kg"]
-    c1 = p["crr"] * p["rolling_multiplier"] * m * G * math.cos(alpha)
-    c3 = 0.5 * p["air_density"] * p["cda_m2"]
-    return c1 + p["c2_n_per_mps"] * v + c3 * v * v + m * G * math.sin(alpha)
-
-
 def run(plant: FmuPlant, seconds: float, dt: float = 0.01) -> list[dict[str, float]]:
     return [(plant.step(dt), plant.read_dict())[1] for _ in range(round(seconds / dt))]
 
@@ -90,100 +81,18 @@ def test_output_names_are_the_table_outputs(plant: FmuPlant) -> None:
     assert out.dtype == np.float64 and out.shape == (len(variables.OUTPUT_NAMES),)
 
 
-# ------------------------------------------------------------------ physics
-
-
-def test_coast_down_without_engine_is_pure_road_load(plant: FmuPlant) -> None:
-    # friction_multiplier = 0 takes the engine out of the balance, like a coast-down in neutral
-    p = params(initial_speed_mps=80 / 3.6, friction_multiplier=0.0)
-    plant.initialize(p)
-    plant.set_inputs(0.0, 0.0, 0.0)
-    checked = 0
-    targets = [75, 60, 45, 30, 15]
-    for out in run(plant, 400):
-        if targets and out["speed_mps"] * 3.6 <= targets[0]:
-            targets.pop(0)
-            v = out["speed_mps"]
-            expected = -road_load(p, v) / p["mass_kg"]
-            assert out["accel_mps2"] == pytest.approx(expected, rel=0.02)
-            assert out["resistance_n"] == pytest.approx(road_load(p, v), rel=1e-9)
-            checked += 1
-    assert checked == 5
-
-
-def test_coast_down_in_gear_adds_engine_braking(plant: FmuPlant) -> None:
-    """In gear the motoring friction acts through the driveline, divided by the efficiency."""
-    p = params(initial_speed_mps=80 / 3.6)
-    plant.initialize(p)
-    plant.set_inputs(0.0, 0.0, 0.0)
-    checked = 0
-    last_shift = -math.inf
-    for i, out in enumerate(run(plant, 120)):
-        if out["shift_in_progress"] or not out["lockup_engaged"]:
-            last_shift = i
-        # sample every 2 s, once the torque has settled after the last shift
-        if i % 200 or i - last_shift < 200 or out["speed_mps"] < 3:
-            continue
-        assert out["indicated_torque_pct"] < 1e-6 and out["fuel_rate_lph"] == 0.0  # overrun fuel cut
-        n, v = out["engine_speed_rpm"], out["speed_mps"]
-        ratio = p[f"gear_ratio_{int(out['gear'])}"]
-        f_idle, f_gov = p["friction_nm_at_idle"], p["friction_nm_at_governed"]
-        friction = f_idle + (f_gov - f_idle) * (n - p["idle_rpm"]) / (p["governed_rpm"] - p["idle_rpm"])
-        drag = friction * ratio * p["final_drive"] / (p["driveline_efficiency"] * p["wheel_radius_m"])
-        expected = -(road_load(p, v) + drag) / p["mass_kg"]
-        assert out["accel_mps2"] == pytest.approx(expected, rel=0.02)
-        checked += 1
-    assert checked >= 5
-
-
-def test_steady_speed_on_3_percent_grade(plant: FmuPlant) -> None:
-    grade = 0.03
-    p = params()
-    plant.initialize(p)
-    plant.set_inputs(0.5, 0.0, grade)
-    out = run(plant, 300)[-1]
-    assert abs(out["accel_mps2"]) < 1e-4 and not out["shift_in_progress"]
-    v = out["speed_mps"]
-    assert out["wheel_force_n"] == pytest.approx(road_load(p, v, grade), rel=0.01)
-    wheel_from_engine = (
-        out["engine_torque_nm"]
-        * out["gear_ratio"]
-        * p["final_drive"]
-        * p["driveline_efficiency"]
-        / p["wheel_radius_m"]
-    )
-    assert out["wheel_force_n"] == pytest.approx(wheel_from_engine, rel=1e-6)
-    # J1939 view: net torque = (SPN 513 - SPN 514) x reference torque
-    net = (out["indicated_torque_pct"] - out["friction_torque_pct"]) / 100 * p["ref_torque_nm"]
-    assert net == pytest.approx(out["engine_torque_nm"], rel=1e-9)
-
-
-def test_lmtv_top_speed(plant: FmuPlant) -> None:
-    plant.initialize(params())
-    plant.set_inputs(1.0, 0.0, 0.0)
-    out = run(plant, 150)[-1]
-    print(f"\nLMTV top speed at GVW: {out['speed_mps'] * 3.6:.1f} km/h in gear {out['gear']:.0f}")
-    assert 85 <= out["speed_mps"] * 3.6 <= 100
-    assert out["gear"] == LMTV.plant_parameters["n_gears"]
-
-
-@pytest.mark.parametrize("grade", [0.25, 0.30])
-def test_lmtv_climbs_steep_grades_in_gear_1(plant: FmuPlant, grade: float) -> None:
-    plant.initialize(params())
-    plant.set_inputs(1.0, 0.0, grade)
-    outs = run(plant, 30)
-    assert {o["gear"] for o in outs} == {1.0}
-    assert outs[-1]["speed_mps"] > 1.5 and outs[-1]["distance_m"] > 30
+# ------------------------------------------------------------------ physics (more in test_plant_physics.py)
 
 
 def test_holds_at_standstill_and_idles(plant: FmuPlant) -> None:
+    """Stopped on the brakes the converter is unloaded (reduced engine load at stop): exact idle fuel."""
     p = params()
     plant.initialize(p)
-    plant.set_inputs(0.0, 0.0, 0.10)  # no rolling backwards
+    plant.set_inputs(0.0, 0.25, 0.10)  # the driver model's standstill brake; no rolling backwards
     out = run(plant, 5)[-1]
     assert out["speed_mps"] == 0.0 and out["distance_m"] == 0.0
-    assert out["engine_speed_rpm"] == p["idle_rpm"]
-    assert out["fuel_rate_lph"] == pytest.approx(p["idle_fuel_lph"], rel=1e-6)
+    assert out["engine_speed_rpm"] == pytest.approx(p["idle_rpm"], abs=1e-3)
+    assert out["fuel_rate_lph"] == pytest.approx(p["idle_fuel_lph"], rel=1e-4)
 
 
 def test_brakes_stop_the_truck(plant: FmuPlant) -> None:
@@ -279,6 +188,7 @@ def test_lmtv_profile() -> None:
     p = LMTV.plant_parameters
     assert LMTV.id == "lmtv" and LMTV.curb_mass_kg == 7978
     assert set(p) == set(variables.PARAMETER_NAMES) == set(LMTV.sources)
+    assert LMTV.payload_max_kg == 2268
     top = 2 * math.pi * p["wheel_radius_m"] * p["governed_rpm"] / 60 / (p["gear_ratio_7"] * p["final_drive"])
     assert top * 3.6 == pytest.approx(94, abs=0.5)
     assert LMTV.parameters_for(1000)["mass_kg"] == 8978
@@ -311,6 +221,28 @@ def test_profile_errors_are_one_line(tmp_path: Path, edit: tuple[str, str], fiel
     message = str(info.value)
     assert "\n" not in message
     assert message.startswith(f"{path}: {field}: ") and problem in message
+
+
+@pytest.mark.parametrize("name", ["lmtv", "mrap", "class8"])
+def test_every_profile_is_complete_and_sourced(name: str) -> None:
+    profile = load_vehicle(name)
+    assert profile.id == name
+    assert set(profile.plant_parameters) == set(variables.PARAMETER_NAMES) == set(profile.sources)
+    p = profile.plant_parameters
+    # the shift schedule must have hysteresis and the lock-up must open above idle
+    assert p["upshift_light_rpm"] > p["downshift_light_rpm"] and p["upshift_rpm"] > p["downshift_rpm"]
+    assert p["lockup_rpm"] - 150 > p["idle_rpm"]
+
+
+def test_class8_carries_the_nrel_numbers() -> None:
+    """vehicle-facts.md: FASTSim Line_Haul_Conv / T3CO Class 8 sleeper [V]."""
+    c8 = load_vehicle("class8")
+    p = c8.parameters_for(c8.payload_max_kg)
+    assert p["mass_kg"] == 31978 and c8.payload_max_kg == 17236
+    assert p["cda_m2"] == pytest.approx(0.546 * 10.4, rel=1e-3)
+    assert (p["crr"], p["wheel_radius_m"], p["driveline_efficiency"]) == (0.0061, 0.506, 0.97)
+    rated_kw = max(p[f"wot_nm_{i}"] * p[f"wot_rpm_{i}"] for i in range(1, 7)) * math.pi / 30 / 1000
+    assert rated_kw == pytest.approx(331, rel=0.01)
 
 
 def test_profile_missing_files() -> None:

@@ -5,22 +5,25 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Iterable
+from dataclasses import replace
 from pathlib import Path
 
 import can
 
 from fume_agent.decoder import J1939Decoder
+from fume_agent.installations import installation
 from fume_agent.outputs import EstimateSink
-from fume_agent.pipeline import AgentConfig, Pipeline
+from fume_agent.pipeline import WANTED_GROUPS, Pipeline
 from fume_hil.streams import StreamPublisher, add_zenoh_arguments, open_session_from_args
 from fume_hil.viz import RerunLog, add_rerun_arguments
 
 
 def add_common_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--vehicle-id", default="lmtv", help="zenoh vehicle id (default lmtv)")
+    parser.add_argument("--vehicle", default="lmtv", help="installation: lmtv, mrap or class8 (default lmtv)")
+    parser.add_argument("--vehicle-id", help="zenoh vehicle id (default: the installation's name)")
     parser.add_argument("--estimates", type=Path, help="write estimates to a JSON Lines file")
-    parser.add_argument("--driveline-efficiency", type=float, default=AgentConfig.driveline_efficiency)
-    parser.add_argument("--prior-mass-kg", type=float, default=AgentConfig.prior_mass_kg)
+    parser.add_argument("--driveline-efficiency", type=float, help="override the installation's value")
+    parser.add_argument("--prior-mass-kg", type=float, help="override the installation's value")
     parser.add_argument("--quiet", action="store_true")
     add_zenoh_arguments(parser)
     add_rerun_arguments(parser)
@@ -29,14 +32,18 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
 class AgentRun:
     """Decoder → pipeline → sinks, with the zenoh session and files opened and closed in one place."""
 
-    def __init__(self, args: argparse.Namespace, recording_id: str) -> None:
+    def __init__(self, args: argparse.Namespace, run_name: str) -> None:
+        config = installation(args.vehicle)
+        overrides = {"driveline_efficiency": args.driveline_efficiency, "prior_mass_kg": args.prior_mass_kg}
+        config = replace(config, **{key: value for key, value in overrides.items() if value is not None})
+        if args.vehicle_id is None:
+            args.vehicle_id = args.vehicle
         self.session = open_session_from_args(args)
         self.sink = EstimateSink(
             StreamPublisher(args.vehicle_id, "estimate", self.session, args.estimates),
-            RerunLog.from_args(args, "fume_agent", recording_id=recording_id),
+            RerunLog.from_args(args, "fume_agent", recording_id=f"{args.vehicle_id}-{run_name}"),
         )
-        self.decoder = J1939Decoder()
-        config = AgentConfig(args.driveline_efficiency, args.prior_mass_kg)
+        self.decoder = J1939Decoder(wanted=WANTED_GROUPS)
         self.pipeline = Pipeline(self.sink, config)
         self.quiet = args.quiet
 

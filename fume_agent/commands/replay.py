@@ -20,7 +20,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 def replay(args: argparse.Namespace) -> int:
     frames = recorded_frames(args.recording)
-    agent = AgentRun(args, recording_id=f"{args.vehicle_id}-replay-{args.recording.stem}")
+    agent = AgentRun(args, run_name=f"replay-{args.recording.stem}")
     started = time.perf_counter()
     try:
         agent.consume(frames)

@@ -102,14 +102,29 @@ class PhysicalEstimate:
     g_mps2: float
 
 
-def physical(state: RlsState) -> PhysicalEstimate:
-    """Physical parameters and a 95 % interval on mass, from the filter state."""
+def physical(state: RlsState, rotating_mass_kg: float = 0.0) -> PhysicalEstimate:
+    """Physical parameters and a 95 % interval on mass, from the filter state.
+
+    The filter identifies the mass the force balance sees; ``rotating_mass_kg`` (wheels and axles,
+    J_w / r²) is part of it but not of the vehicle's mass, so it is taken off the reported mass.
+    """
     theta = state.theta * SCALE
     inv_mass = theta[0]
-    mass = 1.0 / inv_mass if inv_mass > 0 else math.inf
+    inertial = 1.0 / inv_mass if inv_mass > 0 else math.inf
     # P assumes MEASUREMENT_VAR; rescale by the residual variance actually seen.
     noise_ratio = max(state.noise_var / MEASUREMENT_VAR, 1.0)
     sigma = math.sqrt(max(state.covariance[0, 0] * noise_ratio, 0.0)) * SCALE[0]
     low_inv, high_inv = inv_mass + 1.96 * sigma, inv_mass - 1.96 * sigma
-    ci = (1.0 / low_inv if low_inv > 0 else 0.0, 1.0 / high_inv if high_inv > 0 else math.inf)
-    return PhysicalEstimate(mass, ci, theta[1] * mass, theta[2] * mass, theta[3] * mass, theta[4])
+    ci = (
+        1.0 / low_inv - rotating_mass_kg if low_inv > 0 else 0.0,
+        1.0 / high_inv - rotating_mass_kg if high_inv > 0 else math.inf,
+    )
+    # Road-load coefficients were identified per unit of inertial mass.
+    return PhysicalEstimate(
+        inertial - rotating_mass_kg,
+        ci,
+        theta[1] * inertial,
+        theta[2] * inertial,
+        theta[3] * inertial,
+        theta[4],
+    )

@@ -44,3 +44,28 @@ def test_malformed_traffic_is_counted_never_raised():
     assert report["unknown_pgn"] == 1
     assert report["network_management"] == 1
     assert decoder.malformed() == 4
+
+
+def test_unpacking_agrees_with_cantools_decode_on_random_data():
+    import random
+
+    from bus_profiles import load_database
+    from fume_hil.j1939.raw import valid_max
+
+    decoder = J1939Decoder()
+    for message in load_database().messages:
+        for _ in range(50):
+            data = bytes(random.getrandbits(8) for _ in range(message.length))
+            raw = message.decode(data, decode_choices=False, scaling=False)
+            decoded = decoder._decode(_pgn(message), 0x00, 0.0, data)
+            for signal in message.signals:
+                expected = raw[signal.name] * signal.scale + signal.offset
+                if raw[signal.name] > valid_max(signal.length):
+                    expected = None
+                assert decoded.values[signal.name] == expected, (message.name, signal.name)
+
+
+def _pgn(message):
+    from fume_hil.j1939 import split_id
+
+    return split_id(message.frame_id).pgn

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.signal import savgol_filter
 
-from fume_agent.tvr import TvrResult, tvr_diff, tvr_window_init, tvr_window_update
+from fume_agent.tvr import DEFAULT_LAG_S, TvrResult, tvr_diff, tvr_window_init, tvr_window_update
 
 KPH = 1 / 3.6
 Q_J1939 = KPH / 256  # CCVS1 wheel-based speed resolution, m/s
@@ -258,3 +258,22 @@ def test_non_convergence_is_reported() -> None:
     t = np.arange(100) * 0.1
     _, a_out, s_out, _ = tvr_window_update(t, y[:100], tvr_window_init(), dt=0.1, max_iter=2)
     assert a_out.size == 85 and np.all(np.isnan(a_out)) and np.all(np.isnan(s_out))
+
+
+def test_one_solve_per_call_emits_every_sample_once_and_stays_accurate():
+    rng = np.random.default_rng(11)
+    t = np.arange(0, 60, 0.1)
+    accel = np.where(t < 30, 0.5, -0.3)
+    speed = 5 + np.cumsum(accel) * 0.1 + rng.normal(0, 0.02, t.size)
+    state = tvr_window_init()
+    emitted_t, emitted_a = [], []
+    for chunk in np.array_split(np.arange(t.size), t.size // 5):
+        t_out, a_out, _, state = tvr_window_update(
+            t[chunk], speed[chunk], state, dt=0.1, solve_each_sample=False
+        )
+        emitted_t += t_out.tolist()
+        emitted_a += a_out.tolist()
+    assert emitted_t == sorted(set(emitted_t)) and set(emitted_t) <= set(t.tolist())
+    assert len(emitted_t) >= t.size - 2 * int(DEFAULT_LAG_S / 0.1)
+    error = np.asarray(emitted_a) - np.interp(emitted_t, t, accel)
+    assert np.sqrt(np.mean(error[np.abs(np.asarray(emitted_t) - 30) > 2] ** 2)) < 0.05

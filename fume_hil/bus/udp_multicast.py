@@ -10,6 +10,9 @@ from __future__ import annotations
 import ipaddress
 import socket
 import struct
+import threading
+import time
+from collections import Counter
 
 import can
 
@@ -41,7 +44,40 @@ def _parse(rest: str) -> BusSpec:
 def _open(spec: BusSpec) -> can.BusABC:
     from can.interfaces.udp_multicast import UdpMulticastBus
 
-    bus = UdpMulticastBus(channel=spec.channel, port=spec.options["port"], hop_limit=1, fd=False)
+    class LoopbackUdpMulticastBus(UdpMulticastBus):
+        """Does not hand a node its own frames back, as a CAN controller (and SocketCAN) would not.
+
+        Multicast loop delivers every datagram to every member, the sender included, in the order
+        sent; frames this bus sent are recognised by content and dropped on the way in.
+        """
+
+        def __init__(self) -> None:
+            super().__init__(channel=spec.channel, port=spec.options["port"], hop_limit=1, fd=False)
+            self._own: Counter[tuple[int, bytes]] = Counter()
+            self._own_lock = threading.Lock()
+
+        def send(self, msg: can.Message, timeout: float | None = None) -> None:
+            key = (msg.arbitration_id, bytes(msg.data))
+            with self._own_lock:
+                self._own[key] += 1
+            super().send(msg, timeout)
+
+        def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+            deadline = None if timeout is None else time.monotonic() + timeout
+            while True:
+                remaining = None if deadline is None else max(0.0, deadline - time.monotonic())
+                msg, filtered = super()._recv_internal(remaining)
+                if msg is None:
+                    return msg, filtered
+                key = (msg.arbitration_id, bytes(msg.data))
+                with self._own_lock:
+                    if self._own[key] <= 0:
+                        return msg, filtered
+                    self._own[key] -= 1
+                    if not self._own[key]:
+                        del self._own[key]
+
+    bus = LoopbackUdpMulticastBus()
     _pin_to_loopback(bus._multicast._socket, spec.channel)
     return bus
 

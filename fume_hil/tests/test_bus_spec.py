@@ -47,3 +47,20 @@ def test_udp_multicast_carries_frames_between_two_buses_on_loopback():
     finally:
         sender.shutdown()
         receiver.shutdown()
+
+
+def test_a_node_does_not_receive_its_own_frames_on_udp_multicast():
+    spec = "udp_multicast:239.74.200.18:43918"
+    node, other = open_bus(spec), open_bus(spec)
+    try:
+        mine = can.Message(arbitration_id=0x18EEFF00, data=bytes(8), is_extended_id=True)
+        theirs = can.Message(arbitration_id=0x18EEFF03, data=bytes(8), is_extended_id=True)
+        node.send(mine)
+        other.send(theirs)
+        received = node.recv(timeout=1.0)
+        assert received is not None and received.arbitration_id == 0x18EEFF03
+        assert node.recv(timeout=0.2) is None
+        assert [other.recv(timeout=1.0).arbitration_id] == [0x18EEFF00]
+    finally:
+        node.shutdown()
+        other.shutdown()

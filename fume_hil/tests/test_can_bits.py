@@ -21,3 +21,35 @@ def test_stuffing_counts_runs_including_the_stuffed_bit():
     assert _stuff_bits("0" * 9) == 1  # after the stuffed 1, four more zeros are not yet a run of five
     assert _stuff_bits("0" * 10) == 2
     assert _stuff_bits("0000011110") == 2  # the stuffed 1 joins the four 1s that follow
+
+
+def _reference_crc15(bits: str) -> int:
+    crc = 0
+    for bit in bits:
+        feedback = (crc >> 14) ^ (bit == "1")
+        crc = (crc << 1) & 0x7FFF
+        if feedback:
+            crc ^= 0x4599
+    return crc
+
+
+def _reference_stuff_bits(bits: str) -> int:
+    inserted, level, run = 0, "", 0
+    for bit in bits:
+        run = run + 1 if bit == level else 1
+        level = bit
+        if run == 5:
+            inserted += 1
+            level, run = ("1" if bit == "0" else "0"), 1
+    return inserted
+
+
+def test_fast_crc_and_stuffing_agree_with_the_bit_by_bit_definitions():
+    import random
+
+    from fume_hil.can_bits import _crc15
+
+    for _ in range(2000):
+        bits = "".join(random.choice("0001111") for _ in range(random.randint(1, 160)))
+        assert _crc15(bits) == _reference_crc15(bits)
+        assert _stuff_bits(bits) == _reference_stuff_bits(bits)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from fume_agent.bus_input import recorded_frames
 from fume_agent.decoder import J1939Decoder
-from fume_agent.pipeline import Pipeline
+from fume_agent.pipeline import WANTED_GROUPS, Pipeline
 
 
 def _timed(label: str, work) -> float:
@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
             return decoder.counters["frames"]
 
         def full_agent() -> int:
-            decoder = J1939Decoder()
+            decoder = J1939Decoder(wanted=WANTED_GROUPS)
             pipeline = Pipeline(lambda estimate: None)
             for frame in recorded_frames(log):
                 group = decoder.feed(frame)

@@ -78,19 +78,57 @@ VARIABLES: tuple[Variable, ...] = (
     _par("friction_nm_at_idle", "N.m", "engine motoring friction torque at idle", 55.0, 0.0),
     _par("friction_nm_at_governed", "N.m", "engine motoring friction torque at governed speed", 140.0, 0.0),
     _par("torque_tau_s", "s", "time constant of the first-order torque response", 0.15, 0.0),
+    _par("engine_inertia_kgm2", "kg.m2", "engine, flywheel and converter pump inertia", 2.5, 0.01),
+    _par(
+        "wheel_inertia_kgm2", "kg.m2", "wheels, axles and driveline inertia, total, at the wheels", 80.0, 0.0
+    ),
+    _par(
+        "road_speed_limit_mps", "m/s", "vehicle speed governor: fuel falls to zero 0.5 m/s above", 50.0, 0.0
+    ),
+    _par(
+        "converter_k_factor", "rpm/sqrt(N.m)", "converter capacity: pump torque = (n_pump / K)^2", 60.0, 1.0
+    ),
+    _par("converter_stall_ratio", "1", "converter torque ratio at stall (turbine at rest)", 2.0, 1.0),
+    _par("converter_coupling_sr", "1", "speed ratio where torque multiplication ends", 0.85, 0.1, 0.99),
+    _par("lockup_gear", "1", "lowest gear in which the lock-up clutch may engage", 2.0, 1.0, 7.0),
+    _par("lockup_rpm", "rpm", "lock-up engages above this turbine speed, opens 150 rpm below", 1000.0, 0.0),
+    _par("lockup_speed_mps", "m/s", "below this vehicle speed the lock-up clutch is open", 2.5, 0.0),
     _par("shift_time_s", "s", "torque interruption per gear shift", 0.4, 0.0),
-    _par("upshift_rpm", "rpm", "upshift when the engine exceeds this speed", 2200.0, 0.0),
-    _par("downshift_rpm", "rpm", "downshift when the engine falls below this speed", 800.0, 0.0),
-    _par("lockup_speed_mps", "m/s", "below this speed, in gear 1, the converter slips", 2.5, 0.0),
+    _par("upshift_rpm", "rpm", "upshift turbine speed at full pedal", 2200.0, 0.0),
+    _par("downshift_rpm", "rpm", "downshift turbine speed at full pedal", 1000.0, 0.0),
+    _par("upshift_light_rpm", "rpm", "upshift turbine speed at light pedal (20 % and below)", 1500.0, 0.0),
+    _par("downshift_light_rpm", "rpm", "downshift turbine speed at light pedal (20 % and below)", 750.0, 0.0),
     _par("brake_max_force_n", "N", "service brake force at full pedal", 60000.0, 0.0),
     _par("bsfc_min_g_per_kwh", "g/(kW.h)", "best point of the brake specific fuel map", 200.0, 1.0),
     _par("bsfc_best_rpm", "rpm", "engine speed of the best BSFC point", 1400.0, 1.0),
     _par("idle_fuel_lph", "l/h", "fuel flow at idle", 2.0, 0.0),
     _par("fuel_density_kg_per_l", "kg/l", "fuel density", 0.84, 0.1),
     _par("initial_speed_mps", "m/s", "vehicle speed at initialization", 0.0, 0.0),
+    _par("ambient_temp_c", "degC", "ambient air temperature", 20.0, -60.0, 60.0),
+    _par("initial_coolant_temp_c", "degC", "coolant temperature at initialization", 85.0, -60.0, 150.0),
+    _par("initial_oil_temp_c", "degC", "oil temperature at initialization", 85.0, -60.0, 150.0),
+    _par("thermostat_open_c", "degC", "thermostat starts to open", 82.0, 0.0),
+    _par("thermostat_full_c", "degC", "thermostat fully open", 92.0, 0.0),
+    _par(
+        "radiator_ua_w_per_k", "W/K", "radiator conductance at full airflow (ram or engaged fan)", 1800.0, 0.0
+    ),
+    _par("coolant_heat_fraction", "1", "share of the fuel power rejected to the coolant", 0.25, 0.0, 1.0),
+    _par("coolant_heat_capacity_j_per_k", "J/K", "coolant and the engine metal it warms", 3.0e5, 1.0),
+    _par("oil_heat_capacity_j_per_k", "J/K", "oil and the parts it warms", 6.0e4, 1.0),
+    _par("oil_cooler_w_per_k", "W/K", "oil-to-coolant heat exchanger conductance", 800.0, 0.0),
+    _par("oil_pressure_rated_kpa", "kPa", "oil pressure at governed speed with oil at 100 C", 360.0, 0.0),
     _par("friction_multiplier", "1", "scales engine friction (fault injection)", 1.0, 0.0),
     _par("bsfc_multiplier", "1", "scales the BSFC map (fault injection)", 1.0, 0.0),
     _par("rolling_multiplier", "1", "scales the rolling resistance C1 (fault injection)", 1.0, 0.0),
+    _par("thermostat_state", "1", "0 normal, 1 stuck open, 2 stuck closed (fault injection)", 0.0, 0.0, 2.0),
+    _par(
+        "oil_pump_health",
+        "1",
+        "1 healthy .. 0 no delivery; scales oil pressure (fault injection)",
+        1.0,
+        0.0,
+        1.0,
+    ),
     _out("speed_mps", "m/s", "vehicle speed"),
     _out("accel_mps2", "m/s2", "dv/dt over the last internal substep"),
     _out("distance_m", "m", "distance travelled"),
@@ -114,6 +152,12 @@ VARIABLES: tuple[Variable, ...] = (
     _out("fuel_rate_lph", "l/h", "fuel volume flow"),
     _out("fuel_used_l", "l", "fuel used since initialization"),
     _out("accel_pedal_out", "1", "accelerator pedal as applied"),
+    _out("turbine_speed_rpm", "rpm", "converter turbine (transmission input) speed"),
+    _out("converter_slip", "1", "converter slip |n_pump - n_turbine| / max of both; 0 when locked"),
+    _out("equivalent_mass_kg", "kg", "mass plus the rotating inertias rigidly coupled to the wheels"),
+    _out("coolant_temp_c", "degC", "engine coolant temperature"),
+    _out("oil_temp_c", "degC", "engine oil temperature"),
+    _out("oil_pressure_kpa", "kPa", "engine oil pressure (gauge)"),
 )
 
 assert len({v.name for v in VARIABLES}) == len(VARIABLES), "FMI variable names must be unique"

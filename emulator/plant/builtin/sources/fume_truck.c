@@ -1,10 +1,15 @@
 /*
  * FumeTruck: FMI 2.0 co-simulation model of one truck, longitudinal only.
  *
- * Engine (full-load curve, linear friction, first-order torque response, idle and high-idle
- * governors, BSFC fuel map), automatic transmission (speed-based shifts with torque interruption,
- * a slipping converter in gear 1 at low speed), road load R = C1 + C2 v + C3 v^2 + m g sin a,
- * service brakes. Explicit Euler on fixed substeps of at most SUBSTEP_MAX inside fmi2DoStep.
+ * Engine (full-load curve, linear friction, first-order torque response, idle, high-idle and road-speed
+ * governors, BSFC fuel map), torque converter with lock-up clutch, automatic transmission (shift schedule
+ * by pedal and output speed with torque interruption), road load R = C1 + C2 v + C3 v^2 + m g sin a,
+ * service brakes, rotating inertias, and the engine's coolant and oil temperatures and oil pressure.
+ * Explicit Euler on fixed substeps of at most SUBSTEP_MAX inside fmi2DoStep.
+ *
+ * While the converter is open the engine speed is a state of its own (engine + pump inertia against the
+ * pump torque); while it is locked the engine turns with the turbine and its inertia joins the vehicle's
+ * equivalent mass.
  *
  * All variables live in one array indexed by value reference; the indices, start values and bounds
  * come from the generated variables.h (same table as modelDescription.xml).
@@ -20,19 +25,47 @@
 #define G_N 9.80665          /* standard gravity, m/s^2 */
 #define SUBSTEP_MAX 0.002    /* s */
 #define GOV_DROOP_RPM 150.0  /* high-idle governor: fuel falls to zero over this band */
+#define ROAD_GOV_DROOP_MPS 0.5 /* road-speed governor: the same, over this speed band */
+#define IDLE_GOV_NM_PER_RPM 2.0 /* idle governor gain; its load feed-forward removes the droop */
 #define KICKDOWN_PEDAL 0.95  /* "floored" */
+#define KICKDOWN_SHARE 0.9   /* kick down into a gear that stays below this share of the upshift speed */
+#define PEDAL_LIGHT 0.2      /* shift schedule: light-pedal speeds at and below this pedal ... */
+#define PEDAL_FULL 0.9       /* ... full-pedal speeds at and above this one, linear between */
+#define LOCKUP_HYST_RPM 150.0 /* lock-up opens this far below its engagement turbine speed */
+#define SHIFT_HOLD_S 3.0     /* no shift back the other way sooner than this after a shift began */
+#define STANDSTILL_BRAKE 0.05 /* stopped with at least this brake and no pedal: reduced load at stop */
 #define N_WOT 6
 #define MAX_GEARS 7
 #define RPM_PER_RADPS (30.0 / 3.14159265358979323846) /* rpm per rad/s */
+/* Thermal model constants: typical of 7-15 L diesels; the profile parameters carry the sizing. */
+#define DIESEL_LHV_J_PER_KG 42.8e6
+#define RAM_FULL_MPS 25.0    /* ram air reaches the radiator's full-airflow rating at 90 km/h */
+#define FAN_ON_C 95.0        /* viscous fan clutch engages above this coolant temperature */
+#define FAN_OFF_SHARE 0.25   /* airflow of the disengaged (slipping) fan at governed speed */
+#define STUCK_CLOSED_LEAK 0.05 /* flow past a thermostat stuck closed, share of full opening */
+#define BLOCK_UA_W_PER_K 40.0 /* engine block and hoses to ambient, without the radiator */
+#define BOIL_C 125.0         /* pressurized coolant boils off at the cap: temperature stalls here */
+#define BOIL_UA_W_PER_K 5000.0
+#define OIL_FRICTION_SHARE 0.3 /* share of the friction power that heats the oil */
+#define OIL_RELIEF_KPA 550.0 /* oil pump relief valve */
+#define OIL_SPEED_EXPONENT 0.6 /* pressure ~ n^0.6: ~190 kPa at idle if ~400 at governed */
+#define OIL_VISC_C 29.0      /* SAE 15W-40: viscosity falls e-fold per 29 K (110 cSt at 40 C, 14 at 100) */
+#define OIL_VISC_EXPONENT 0.35 /* pressure's sensitivity to viscosity (mixed laminar and orifice flow) */
 
 typedef struct {
     double v;           /* m/s, never negative */
     double x;           /* m */
     double t_ind;       /* indicated torque after the first-order lag, N.m */
+    double n_e;         /* engine (pump) speed, rpm; equals the turbine speed while locked */
     double fuel_l;
     double shift_left;  /* s of torque interruption still to go */
+    double since_shift; /* s since the last shift began */
     double accel;       /* dv/dt of the last substep */
+    double t_cool;      /* C */
+    double t_oil;       /* C */
     int gear;           /* 1..n_gears */
+    int last_shift;     /* +1 after an upshift, -1 after a downshift, 0 before the first */
+    int locked;         /* lock-up clutch closed */
 } State;
 
 /* Everything an FMU state snapshot has to restore. */
@@ -50,11 +83,15 @@ typedef struct {
 /* Algebraic quantities at one state; also written to the output variables. */
 typedef struct {
     double t_ind_target;
+    double n;           /* engine speed, rpm */
+    double t_net;       /* net engine torque, N.m */
+    double t_pump;      /* torque the open converter takes from the engine, N.m */
+    double fric;        /* engine friction torque (with the fault multiplier), N.m */
     double f_wheel;     /* tractive force before brakes, N */
     double f_brake;     /* magnitude, N */
     double c1;          /* N */
     double f_dyn;       /* C2 v + C3 v^2 + m g sin a, N (signed) */
-    double mass;
+    double m_eq;        /* mass plus the inertias rigidly coupled to the wheels, kg */
     double fuel_lph;
 } Eval;
 
@@ -71,7 +108,7 @@ static int n_gears(const Data *d) { return (int)clamp(floor(VAR(d, N_GEARS) + 0.
 
 static double ratio(const Data *d, int gear) { return d->var[VR_GEAR_RATIO_1 + gear - 1]; }
 
-/* Engine speed the wheels impose in `gear`. */
+/* Turbine (transmission input) speed the wheels impose in `gear`. */
 static double wheel_rpm(const Data *d, double v, int gear) {
     return v / VAR(d, WHEEL_RADIUS_M) * ratio(d, gear) * VAR(d, FINAL_DRIVE) * RPM_PER_RADPS;
 }
@@ -83,13 +120,6 @@ static double wot_net(const Data *d, double n) {
     for (int i = 1; i < N_WOT; i++)
         if (n < rpm[i]) return nm[i - 1] + (nm[i] - nm[i - 1]) * (n - rpm[i - 1]) / (rpm[i] - rpm[i - 1]);
     return nm[N_WOT - 1];
-}
-
-static double peak_torque_rpm(const Data *d) {
-    int best = 0;
-    for (int i = 1; i < N_WOT; i++)
-        if (d->var[VR_WOT_NM_1 + i] > d->var[VR_WOT_NM_1 + best]) best = i;
-    return d->var[VR_WOT_RPM_1 + best];
 }
 
 /* Friction of the healthy engine, linear in speed; the fault multiplier is applied by the caller. */
@@ -110,18 +140,58 @@ static double bsfc(const Data *d, double n, double load) {
     return VAR(d, BSFC_MIN_G_PER_KWH) * speed_term * load_term;
 }
 
+/* Pedal after the road-speed governor, which takes fuel away over ROAD_GOV_DROOP_MPS above the limit. */
+static double governed_pedal(const Data *d, double v) {
+    double pedal = clamp(VAR(d, ACCEL_PEDAL), 0, 1);
+    return fmin(pedal, clamp(1.0 - (v - VAR(d, ROAD_SPEED_LIMIT_MPS)) / ROAD_GOV_DROOP_MPS, 0, 1));
+}
+
 /* Indicated torque the driver and the high-idle governor ask for at speed n. */
 static double indicated_demand(const Data *d, double n, double pedal) {
     double gov = clamp(1.0 - (n - VAR(d, GOVERNED_RPM)) / GOV_DROOP_RPM, 0, 1);
     return fmin(pedal, gov) * (wot_net(d, n) + friction_nominal(d, n));
 }
 
-/* Steady tractive force in `gear` at engine speed n and the current pedal. */
+/* Converter at pump speed np and turbine speed nt (rpm): pump torque (positive when the engine drives)
+ * and torque ratio. Pump torque = (n / K)^2 times a capacity that is 1 up to the coupling point and falls
+ * linearly to 0 at speed ratio 1 (K rises without bound there); the torque ratio falls linearly from the
+ * stall ratio to 1 at the coupling point. On overrun (turbine faster) the same law runs in reverse,
+ * without multiplication. */
+static void converter(const Data *d, double np, double nt, double *t_pump, double *tr) {
+    double k = VAR(d, CONVERTER_K_FACTOR), sr_c = VAR(d, CONVERTER_COUPLING_SR);
+    double stall = VAR(d, CONVERTER_STALL_RATIO);
+    if (nt <= np) {
+        double sr = np > 0 ? nt / np : 1.0;
+        *t_pump = (np / k) * (np / k) * fmin(1.0, (1.0 - sr) / (1.0 - sr_c));
+        *tr = sr < sr_c ? stall - (stall - 1.0) * sr / sr_c : 1.0;
+    } else {
+        double sr = np / nt;
+        *t_pump = -(nt / k) * (nt / k) * fmin(1.0, (1.0 - sr) / (1.0 - sr_c));
+        *tr = 1.0;
+    }
+}
+
+/* Like Allison's reduced engine load at stop: stopped on the brakes with the pedal up, the transmission
+ * lets the converter turbine spin free, so the idling engine neither loads up nor creeps the truck. */
+static int neutral_at_stop(const Data *d) {
+    return d->s.v <= 0 && VAR(d, BRAKE_PEDAL) >= STANDSTILL_BRAKE && VAR(d, ACCEL_PEDAL) <= 0;
+}
+
+/* Steady tractive force in `gear` at engine speed n and the current pedal, through a locked driveline. */
 static double steady_pull(const Data *d, double n, int gear) {
-    double t = indicated_demand(d, n, clamp(VAR(d, ACCEL_PEDAL), 0, 1))
+    double t = indicated_demand(d, n, governed_pedal(d, d->s.v))
                - friction_nominal(d, n) * VAR(d, FRICTION_MULTIPLIER);
     double k = ratio(d, gear) * VAR(d, FINAL_DRIVE) / VAR(d, WHEEL_RADIUS_M), eta = VAR(d, DRIVELINE_EFFICIENCY);
     return t >= 0 ? t * k * eta : t * k / eta;
+}
+
+/* Oil pressure of the gear pump: rises with speed, with viscosity (cold oil), capped by the relief valve,
+ * and scaled by pump health (a worn pump leaks internally). */
+static double oil_pressure(const Data *d, double n, double t_oil) {
+    double speed = fmax(n, 0) / VAR(d, GOVERNED_RPM);
+    double visc = exp(OIL_VISC_EXPONENT * (100.0 - t_oil) / OIL_VISC_C);
+    double p = VAR(d, OIL_PRESSURE_RATED_KPA) * pow(speed, OIL_SPEED_EXPONENT) * visc;
+    return VAR(d, OIL_PUMP_HEALTH) * fmin(p, OIL_RELIEF_KPA);
 }
 
 static Eval evaluate(Data *d) {
@@ -133,36 +203,49 @@ static Eval evaluate(Data *d) {
     int gear = s->gear;
     double ig = ratio(d, gear), ifd = VAR(d, FINAL_DRIVE), r = VAR(d, WHEEL_RADIUS_M);
     double eta = VAR(d, DRIVELINE_EFFICIENCY), idle = VAR(d, IDLE_RPM);
-    int shifting = s->shift_left > 0;
-    /* Gear 1 below lockup speed runs on the converter: the engine can't fall below idle, and the
-     * converter is taken as torque ratio 1 (no multiplication). */
-    int slipping = gear == 1 && v < VAR(d, LOCKUP_SPEED_MPS);
-    double n_w = wheel_rpm(d, v, gear);
-    double n = slipping && n_w < idle ? idle : n_w;
+    int shifting = s->shift_left > 0, freed = neutral_at_stop(d);
+    double n_t = wheel_rpm(d, v, gear);
+    double n = s->locked ? n_t : s->n_e;
+    double t_pump = 0, tr = 1;
+    if (!s->locked && !freed) converter(d, n, n_t, &t_pump, &tr);
 
     /* wot_nm is net torque of the healthy engine; combustion can deliver that plus its friction. */
     double fric_nom = friction_nominal(d, n);
     double fric = fric_nom * VAR(d, FRICTION_MULTIPLIER);
     double wot_ind = wot_net(d, n) + fric_nom;
     double demand = pedal * wot_ind;
-    double target = indicated_demand(d, n, pedal);
-    if (slipping && n_w <= idle) target = fmax(target, fric); /* idle governor holds idle */
-    if (shifting) target = fric;                              /* transmission asks for zero torque */
+    double target = indicated_demand(d, n, governed_pedal(d, v));
+    if (shifting) target = fric; /* transmission asks for zero torque */
+    /* Idle governor on the free engine: feed-forward of the load it knows (friction, pump), P on the speed
+     * predicted one torque lag ahead, so that the lag neither undershoots idle when the engine falls
+     * toward it (lock-up opening on a stop) nor makes the loop oscillate. */
+    if (!s->locked) {
+        double n_dot = (s->t_ind - fric - t_pump) / VAR(d, ENGINE_INERTIA_KGM2) * RPM_PER_RADPS;
+        double n_ahead = n + VAR(d, TORQUE_TAU_S) * n_dot;
+        target = fmax(target, clamp(fric + t_pump + IDLE_GOV_NM_PER_RPM * (idle - n_ahead), 0, wot_ind));
+    }
     e.t_ind_target = target;
 
     double t_net = s->t_ind - fric;
+    double t_in = s->locked ? t_net : tr * t_pump; /* torque into the gearbox */
     double k = ig * ifd / r;
     /* Efficiency loses power in either direction: multiply when driving, divide when motoring. */
-    double f_wheel = t_net >= 0 ? t_net * k * eta : t_net * k / eta;
-    if (shifting || (slipping && t_net < 0)) f_wheel = 0; /* a slipping converter passes no overrun */
+    double f_wheel = t_in >= 0 ? t_in * k * eta : t_in * k / eta;
+    if (shifting) f_wheel = 0;
 
     double m = VAR(d, MASS_KG);
-    e.mass = m;
     e.c1 = VAR(d, CRR) * VAR(d, ROLLING_MULTIPLIER) * m * G_N * cos(alpha);
     double c2 = VAR(d, C2_N_PER_MPS), c3 = 0.5 * VAR(d, AIR_DENSITY) * VAR(d, CDA_M2);
     e.f_dyn = c2 * v + c3 * v * v + m * G_N * sin(alpha);
     e.f_wheel = f_wheel;
     e.f_brake = brake * VAR(d, BRAKE_MAX_FORCE_N);
+    /* Rotating inertias referred to the wheels: J / r^2, the engine's through the overall ratio squared
+     * only while the lock-up clutch couples it rigidly (open, it is integrated on its own). */
+    e.m_eq = m + VAR(d, WHEEL_INERTIA_KGM2) / (r * r) + (s->locked ? VAR(d, ENGINE_INERTIA_KGM2) * k * k : 0);
+    e.n = n;
+    e.t_net = t_net;
+    e.t_pump = t_pump;
+    e.fric = fric;
 
     /* Fuel: none on overrun (no indicated torque). Otherwise idle fuel while serving the friction,
      * plus the map on the work above the healthy engine's friction; that work includes any extra
@@ -192,7 +275,7 @@ static Eval evaluate(Data *d) {
     VAR(d, GEAR) = gear;
     VAR(d, GEAR_RATIO) = ig;
     VAR(d, SHIFT_IN_PROGRESS) = shifting;
-    VAR(d, LOCKUP_ENGAGED) = !slipping;
+    VAR(d, LOCKUP_ENGAGED) = s->locked;
     VAR(d, WHEEL_FORCE_N) = f_wheel;
     VAR(d, BRAKE_FORCE_N) = e.f_brake;
     VAR(d, C1_N) = e.c1;
@@ -202,73 +285,152 @@ static Eval evaluate(Data *d) {
     VAR(d, FUEL_RATE_LPH) = fuel;
     VAR(d, FUEL_USED_L) = s->fuel_l;
     VAR(d, ACCEL_PEDAL_OUT) = pedal;
+    VAR(d, TURBINE_SPEED_RPM) = freed ? n : n_t;
+    VAR(d, CONVERTER_SLIP) = s->locked || freed ? 0.0 : fabs(n - n_t) / fmax(fmax(n, n_t), 1.0);
+    VAR(d, EQUIVALENT_MASS_KG) = e.m_eq;
+    VAR(d, COOLANT_TEMP_C) = s->t_cool;
+    VAR(d, OIL_TEMP_C) = s->t_oil;
+    VAR(d, OIL_PRESSURE_KPA) = oil_pressure(d, n, s->t_oil);
     return e;
 }
 
 static void start_shift(Data *d, int gear) {
+    d->s.last_shift = gear > d->s.gear ? 1 : -1;
     d->s.gear = gear;
     d->s.shift_left = VAR(d, SHIFT_TIME_S);
+    d->s.since_shift = 0;
 }
 
-/* Shift by engine speed with hysteresis. Like a load-sensing shift schedule, an upshift waits until
- * the next gear can take it: the road load (grade, brakes) must not pull the speed below the next
- * gear's downshift point during the torque interruption and rebuild, and the next gear must still pull
- * the road load at the current pedal (downhill: engine braking in the next gear must not exceed the
- * pull of the slope); otherwise grades make the gears hunt. Kick down when floored and
- * lugging below peak torque, but only into a gear that leaves the engine at most midway between the
- * shift speeds, so that a kick-down right after an upshift (which lands low on wide steps) can't hunt. */
+/* Shift speed of the schedule at the current pedal: light-pedal value up to PEDAL_LIGHT, full-pedal value
+ * from PEDAL_FULL, linear between. The pedal is taken after the road-speed governor, which is the torque
+ * demand the transmission sees: at the speed limit it upshifts to the cruise gear. */
+static double schedule_at(double pedal, double light, double full) {
+    double u = clamp((pedal - PEDAL_LIGHT) / (PEDAL_FULL - PEDAL_LIGHT), 0, 1);
+    return light + (full - light) * u;
+}
+
+static double schedule_rpm(const Data *d, double light, double full) {
+    return schedule_at(governed_pedal(d, d->s.v), light, full);
+}
+
+/* Shift schedule on the output-shaft speed, with the shift points given as turbine speeds: gear g
+ * upshifts at output speed up(pedal) / i_g and downshifts at down(pedal) / i_g, both rising with the pedal
+ * (light pedal shifts early, full pedal near governed speed); up > down is the hysteresis. Like a
+ * load-sensing schedule, an upshift waits until the next gear can take it: the road load (grade, brakes)
+ * must not pull the speed below the next gear's downshift point during the torque interruption and
+ * rebuild, and the next gear must still pull the road load at the current pedal (downhill: engine braking
+ * in the next gear must not exceed the pull of the slope); otherwise grades make the gears hunt.
+ * The downshift point that the next gear must clear is the one at the pedal it will need there: to keep
+ * the wheel torque the driver presses i_g / i_(g+1) times deeper after the upshift, which raises the
+ * downshift point; checked at the current pedal, a light-pedal 1->2 on a wide step lands just above a
+ * downshift point that the deeper pedal then lifts above it, and the gears hunt with the torque cut.
+ * As a last guard, like the shift-cycling inhibit of a production TCU, no shift goes back the other way
+ * within SHIFT_HOLD_S of the last one, unless the engine would lug below the light-pedal downshift point
+ * or the driver kicks down.
+ * Kick down when floored into a gear that stays below KICKDOWN_SHARE of the upshift speed: the truck must
+ * gain 1 / KICKDOWN_SHARE in speed before it upshifts again, so kick-down and upshift can't hunt. */
 static void shift_logic(Data *d, const Eval *e) {
     int gear = d->s.gear;
-    double v = d->s.v, n = wheel_rpm(d, v, gear);
-    double up = VAR(d, UPSHIFT_RPM), down = VAR(d, DOWNSHIFT_RPM);
+    double v = d->s.v, n = wheel_rpm(d, v, gear), pedal = governed_pedal(d, v);
+    double up = schedule_rpm(d, VAR(d, UPSHIFT_LIGHT_RPM), VAR(d, UPSHIFT_RPM));
+    double down = schedule_rpm(d, VAR(d, DOWNSHIFT_LIGHT_RPM), VAR(d, DOWNSHIFT_RPM));
+    int held = d->s.since_shift < SHIFT_HOLD_S;
     if (gear > n_gears(d)) {
         start_shift(d, n_gears(d));
-    } else if (gear < n_gears(d) && n > up) {
+    } else if (gear < n_gears(d) && n > up && !(held && d->s.last_shift < 0)) {
         double load = e->c1 + e->f_dyn + e->f_brake;
-        double v_after = v - load / e->mass * (VAR(d, SHIFT_TIME_S) + VAR(d, TORQUE_TAU_S));
+        double v_after = v - load / e->m_eq * (VAR(d, SHIFT_TIME_S) + VAR(d, TORQUE_TAU_S));
         double n_next = wheel_rpm(d, v_after, gear + 1);
-        if (n_next > down && steady_pull(d, n_next, gear + 1) > load) start_shift(d, gear + 1);
+        double pedal_next = fmin(1.0, pedal * ratio(d, gear) / ratio(d, gear + 1));
+        double down_next = schedule_at(pedal_next, VAR(d, DOWNSHIFT_LIGHT_RPM), VAR(d, DOWNSHIFT_RPM));
+        if (n_next > down_next && steady_pull(d, fmax(n_next, VAR(d, IDLE_RPM)), gear + 1) > load)
+            start_shift(d, gear + 1);
     } else if (gear > 1) {
         double n_lower = wheel_rpm(d, v, gear - 1);
-        int lugging = VAR(d, ACCEL_PEDAL) >= KICKDOWN_PEDAL && n < peak_torque_rpm(d)
-                      && n_lower < 0.5 * (up + down);
-        if ((n < down && n_lower < up) || lugging) start_shift(d, gear - 1);
+        int kickdown = VAR(d, ACCEL_PEDAL) >= KICKDOWN_PEDAL && n_lower < KICKDOWN_SHARE * up;
+        int lugging = n < VAR(d, DOWNSHIFT_LIGHT_RPM);
+        if ((n < down && n_lower < up && (!(held && d->s.last_shift > 0) || lugging)) || kickdown)
+            start_shift(d, gear - 1);
     }
+}
+
+/* Lock-up clutch: closes from lockup_gear up once the turbine exceeds lockup_rpm (not during a shift),
+ * opens LOCKUP_HYST_RPM below that, below lockup_speed_mps and in lower gears, so the locked engine
+ * never drops toward idle. Closing snaps the engine to the turbine (the clutch slip phase is not
+ * modelled); opening hands the engine its current speed as the initial state. */
+static void lockup_logic(Data *d) {
+    State *s = &d->s;
+    double n_t = wheel_rpm(d, s->v, s->gear), on = VAR(d, LOCKUP_RPM);
+    int allowed = s->gear >= (int)floor(VAR(d, LOCKUP_GEAR) + 0.5) && s->v >= VAR(d, LOCKUP_SPEED_MPS);
+    if (s->locked) s->locked = allowed && n_t >= on - LOCKUP_HYST_RPM;
+    else s->locked = allowed && n_t >= on && s->shift_left <= 0;
+    if (s->locked) s->n_e = n_t;
+}
+
+/* Coolant: heat from the fuel power in, out through the thermostat to the radiator (airflow from ram air
+ * or the engine-driven fan, whose viscous clutch engages when hot), the block, and boiling at the cap.
+ * Oil: heated by a share of the friction power, cooled into the coolant by the oil cooler. */
+static void thermal_step(Data *d, const Eval *e, double h) {
+    State *s = &d->s;
+    double amb = VAR(d, AMBIENT_TEMP_C), tc = s->t_cool;
+    double lo = VAR(d, THERMOSTAT_OPEN_C), hi = VAR(d, THERMOSTAT_FULL_C);
+    int state = (int)floor(VAR(d, THERMOSTAT_STATE) + 0.5);
+    double opening = state == 1 ? 1.0 : state == 2 ? STUCK_CLOSED_LEAK
+                                                   : clamp((tc - lo) / fmax(hi - lo, 1e-3), 0, 1);
+    double fan = (tc > FAN_ON_C ? 1.0 : FAN_OFF_SHARE) * e->n / VAR(d, GOVERNED_RPM);
+    double airflow = clamp(fmax(s->v / RAM_FULL_MPS, fan), 0, 1);
+    double q_in = VAR(d, COOLANT_HEAT_FRACTION) * e->fuel_lph / 3600.0 * VAR(d, FUEL_DENSITY_KG_PER_L)
+                  * DIESEL_LHV_J_PER_KG;
+    double q_out = (VAR(d, RADIATOR_UA_W_PER_K) * airflow * opening + BLOCK_UA_W_PER_K) * (tc - amb)
+                   + (tc > BOIL_C ? BOIL_UA_W_PER_K * (tc - BOIL_C) : 0);
+    double q_oil = VAR(d, OIL_COOLER_W_PER_K) * (s->t_oil - tc);
+    double p_fric = e->fric * e->n / RPM_PER_RADPS;
+    s->t_cool += h * (q_in + q_oil - q_out) / VAR(d, COOLANT_HEAT_CAPACITY_J_PER_K);
+    s->t_oil += h * (OIL_FRICTION_SHARE * p_fric - q_oil) / VAR(d, OIL_HEAT_CAPACITY_J_PER_K);
 }
 
 static void substep(Data *d, double h) {
     State *s = &d->s;
     Eval e = evaluate(d);
-    /* No rotating-inertia equivalent mass yet: m_eq = m. */
     double a;
     if (s->v > 0) {
-        a = (e.f_wheel - e.c1 - e.f_dyn - e.f_brake) / e.mass;
+        a = (e.f_wheel - e.c1 - e.f_dyn - e.f_brake) / e.m_eq;
     } else {
         /* At standstill rolling resistance and brakes hold like static friction, up to their size;
          * the truck never rolls backwards. */
         double push = e.f_wheel - e.f_dyn, hold = e.c1 + e.f_brake;
-        a = push > hold ? (push - hold) / e.mass : 0;
+        a = push > hold ? (push - hold) / e.m_eq : 0;
     }
     double v_new = s->v + a * h;
     if (v_new < 0) v_new = 0;
     s->accel = (v_new - s->v) / h;
     s->x += 0.5 * (s->v + v_new) * h;
     s->v = v_new;
+    /* The free engine: engine + pump inertia between its net torque and the pump's. */
+    if (!s->locked) s->n_e = fmax(s->n_e + (e.t_net - e.t_pump) / VAR(d, ENGINE_INERTIA_KGM2) * RPM_PER_RADPS * h, 0);
     s->fuel_l += e.fuel_lph * h / 3600.0;
+    thermal_step(d, &e, h);
     double tau = VAR(d, TORQUE_TAU_S);
     s->t_ind += (e.t_ind_target - s->t_ind) * (tau > 0 ? -expm1(-h / tau) : 1.0);
     /* settle exactly: the exponential never reaches zero, and overrun must reach a true fuel cut */
     if (fabs(e.t_ind_target - s->t_ind) < 1e-3) s->t_ind = e.t_ind_target;
+    s->since_shift += h;
     if (s->shift_left > 0) s->shift_left -= h;
     else shift_logic(d, &e);
+    lockup_logic(d);
 }
 
 static void initialize_state(Data *d) {
     State *s = &d->s;
     memset(s, 0, sizeof *s);
     s->v = VAR(d, INITIAL_SPEED_MPS);
+    s->t_cool = VAR(d, INITIAL_COOLANT_TEMP_C);
+    s->t_oil = VAR(d, INITIAL_OIL_TEMP_C);
     s->gear = 1;
-    while (s->gear < n_gears(d) && wheel_rpm(d, s->v, s->gear) > VAR(d, UPSHIFT_RPM)) s->gear++;
+    double up = schedule_rpm(d, VAR(d, UPSHIFT_LIGHT_RPM), VAR(d, UPSHIFT_RPM));
+    while (s->gear < n_gears(d) && wheel_rpm(d, s->v, s->gear) > up) s->gear++;
+    s->n_e = fmax(VAR(d, IDLE_RPM), wheel_rpm(d, s->v, s->gear));
+    lockup_logic(d);
     s->t_ind = evaluate(d).t_ind_target; /* start in torque equilibrium with the inputs */
     evaluate(d);
 }

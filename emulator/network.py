@@ -1,0 +1,237 @@
+"""The emulated J1939 network: every ECU of a bus profile, what it sends when, and how it answers.
+
+Each virtual ECU claims its address with its own NAME (and defends it), sends its periodic groups
+and a DM1 every second (one frame for up to one DTC, BAM for more), answers Requests for the groups
+it has (RTS/CTS to a requester that asked it directly, BAM to a global request, NACK for a group it
+lacks), and takes part in transport sessions addressed to it. A stress profile adds filler traffic
+from other ECUs up to a target bus load.
+
+Pure logic over simulated time: ``start``, ``tick`` and ``receive`` return ``TimedFrame``s (frames
+with a delay from now); the runner owns the clock and the bus.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bus_profiles import BusProfile, EcuProfile
+from emulator.ecus import Group, build_groups
+from fume_hil.can_bits import extended_frame_bits
+from fume_hil.j1939.claim import AddressClaimer
+from fume_hil.j1939.dm1 import Dtc, Lamps, encode_dm1
+from fume_hil.j1939.ids import GLOBAL_ADDRESS, PGN_ADDRESS_CLAIMED, PGN_DM1, frame_id
+from fume_hil.j1939.name import Name
+from fume_hil.j1939.request import NACK, ack_frame, parse_request
+from fume_hil.j1939.transport import Reassembled, TimedFrame, TransportBusy, TransportManager
+
+DM1_PERIOD_S = 1.0
+DM1_PRIORITY = 6
+FILLER_PGN_BASE = 0xFF00  # proprietary B: what other ECUs of a real truck fill the bus with
+TICK_S = 0.01
+MAX_WAITING_TRANSFERS = 32
+
+State = Mapping[str, float]
+
+
+@dataclass
+class VirtualEcu:
+    profile: EcuProfile
+    claimer: AddressClaimer
+    groups: dict[int, Group]  # by PGN, periodic and on request
+    dtcs: list[Dtc]
+    next_dm1_s: float
+
+    @property
+    def address(self) -> int | None:
+        return self.claimer.address
+
+    @property
+    def lamps(self) -> Lamps:
+        return Lamps(amber_warning=1 if self.dtcs else 0)
+
+    def dm1_payload(self) -> bytes:
+        return encode_dm1(self.lamps, self.dtcs)
+
+
+@dataclass
+class NetworkStats:
+    counters: Counter[str] = field(default_factory=Counter)
+    transport_counters: Counter[str] = field(default_factory=Counter)  # the transport manager's own
+    received: list[Reassembled] = field(default_factory=list)  # transport messages addressed to our ECUs
+
+
+AXLE_SHARES = ((0x10, 0.45), (0x20, 0.55))  # VW SPN 928: high nibble counts axles front to back
+
+
+def _per_axle(state: State) -> list[dict[str, float]]:
+    """VW goes out one frame per axle (SPN 928 names the axle)."""
+    return [
+        {**state, "axle_location": location, "axle_weight_kg": share * state["mass_kg"]}
+        for location, share in AXLE_SHARES
+    ]
+
+
+class Network:
+    def __init__(self, profile: BusProfile, rng: np.random.Generator) -> None:
+        self.profile = profile
+        self.rng = rng
+        groups = build_groups(profile)
+        self.periodic = [group for group in groups if group.period_s > 0]
+        self._next_due = [group.phase_s for group in self.periodic]
+        self.ecus: dict[str, VirtualEcu] = {}
+        for index, (name, ecu) in enumerate(profile.ecus.items()):
+            claim_name = Name(
+                identity_number=ecu.identity,
+                manufacturer_code=0,
+                function=ecu.function,
+                industry_group=1,
+                arbitrary_address_capable=ecu.arbitrary_address_capable,
+            )
+            self.ecus[name] = VirtualEcu(
+                ecu,
+                AddressClaimer(claim_name, ecu.address),
+                {group.pgn: group for group in groups if group.ecu == name},
+                [Dtc(spn, fmi, count) for spn, fmi, count in ecu.dtcs],
+                next_dm1_s=0.1 + 0.07 * index,
+            )
+        self.transport = TransportManager({ecu.address for ecu in profile.ecus.values()})
+        self.stats = NetworkStats(transport_counters=self.transport.counters)
+        self._waiting: list[tuple[int, bytes, int, int, int]] = []  # transfers behind a running session
+        self._filler_bits_per_tick = 0.0
+        self._filler_debt = 0.0  # bits the filler still owes the target load
+
+    # --- what goes out ---------------------------------------------------------------------------
+
+    def start(self, t: float, state: State) -> list[TimedFrame]:
+        """Every ECU claims its address (and the filler, if any, learns its target)."""
+        if self.profile.stress is not None:
+            self._filler_bits_per_tick = self.profile.stress.target_load * self.profile.bitrate * TICK_S
+        return [TimedFrame(0.0, *claim) for ecu in self.ecus.values() for claim in ecu.claimer.start(t)]
+
+    def tick(self, t: float, state: State) -> list[TimedFrame]:
+        """Frames due at ``t``: periodic groups (with their drop rate and jitter), DM1, filler, TP timers."""
+        frames: list[TimedFrame] = []
+        for index, group in enumerate(self.periodic):
+            if self._next_due[index] > t + 1e-9:
+                continue
+            self._next_due[index] += group.period_s
+            ecu = self.ecus[group.ecu]
+            if not ecu.claimer.can_transmit(t) or ecu.address != group.source_address:
+                continue  # an ECU that lost its address goes quiet
+            data = group.encoder.encode(state, self.rng, t)
+            if group.drop_rate and self.rng.random() < group.drop_rate:
+                self.stats.counters["dropped"] += 1
+                continue
+            delay = group.jitter_s * self.rng.random() if group.jitter_s else 0.0
+            frames += self._group_frames(group, data, GLOBAL_ADDRESS, t, delay)
+        for ecu in self.ecus.values():
+            if t + 1e-9 >= ecu.next_dm1_s:
+                ecu.next_dm1_s += DM1_PERIOD_S
+                if ecu.address is not None and ecu.claimer.can_transmit(t):
+                    frames += self._send(
+                        PGN_DM1, ecu.dm1_payload(), ecu.address, GLOBAL_ADDRESS, t, DM1_PRIORITY
+                    )
+        frames += self.transport.poll(t)
+        if self._waiting:
+            frames += self._retry_waiting(t)
+        if self._filler_bits_per_tick:
+            frames += self._filler(sum(extended_frame_bits(f.arbitration_id, f.data) for f in frames))
+        return frames
+
+    def observe(self, t: float, state: State) -> None:
+        """Every plant step: sensors with latency record the truth they will report later."""
+        for group in self.periodic:
+            group.encoder.observe(t, state)
+
+    def _group_frames(
+        self, group: Group, data: bytes, destination: int, t: float, delay: float
+    ) -> list[TimedFrame]:
+        if len(data) <= 8:
+            return [TimedFrame(delay, group.arbitration_id, data)]
+        return self._send(group.pgn, data, group.source_address, destination, t, group.priority)
+
+    def _send(
+        self, pgn: int, data: bytes, source: int, destination: int, t: float, priority: int
+    ) -> list[TimedFrame]:
+        if len(data) <= 8:
+            return [TimedFrame(0.0, frame_id(pgn, source, priority, destination), data)]
+        try:
+            return self.transport.send(pgn, data, source, destination, t)
+        except TransportBusy:
+            # One session per source and destination at a time (J1939-21): wait for the one running.
+            if len(self._waiting) >= MAX_WAITING_TRANSFERS:
+                self.stats.counters["transport_dropped"] += 1
+            else:
+                self._waiting.append((pgn, data, source, destination, priority))
+                self.stats.counters["transport_waited"] += 1
+            return []
+
+    def _retry_waiting(self, t: float) -> list[TimedFrame]:
+        waiting, self._waiting = self._waiting, []
+        frames: list[TimedFrame] = []
+        for pgn, data, source, destination, priority in waiting:
+            frames += self._send(pgn, data, source, destination, t, priority)
+        return frames
+
+    def _filler(self, own_bits: int) -> list[TimedFrame]:
+        """Filler for one tick: whatever the target load leaves after the ECUs' own traffic, so bursts
+        (BAM, DM1) are absorbed rather than pushing the bus over its target."""
+        self._filler_debt = max(
+            self._filler_debt + self._filler_bits_per_tick - own_bits, -self._filler_bits_per_tick
+        )
+        sources = self.profile.stress.sources
+        frames: list[TimedFrame] = []
+        while self._filler_debt > 0:
+            source = sources[len(frames) % len(sources)]
+            pgn = FILLER_PGN_BASE + int(self.rng.integers(0, 16))
+            data = self.rng.integers(0, 256, 8, dtype=np.uint8).tobytes()
+            arbitration_id = frame_id(pgn, source, 6)
+            self._filler_debt -= extended_frame_bits(arbitration_id, data)
+            frames.append(TimedFrame(0.0, arbitration_id, data))
+        # Spread over the tick, as independent ECUs' frames would be.
+        spread = [
+            TimedFrame(TICK_S * k / len(frames), f.arbitration_id, f.data) for k, f in enumerate(frames)
+        ]
+        self.stats.counters["filler"] += len(frames)
+        return spread
+
+    # --- what comes in ---------------------------------------------------------------------------
+
+    def receive(self, arbitration_id: int, data: bytes, t: float, state: State) -> list[TimedFrame]:
+        """Another node's frame: claims, requests and transport sessions addressed to our ECUs."""
+        frames: list[TimedFrame] = []
+        for ecu in self.ecus.values():
+            frames += [TimedFrame(0.0, *claim) for claim in ecu.claimer.on_frame(arbitration_id, data, t)]
+        request = parse_request(arbitration_id, data)
+        if request is not None and request.pgn != PGN_ADDRESS_CLAIMED:
+            frames += self._answer(request.requester, request.destination, request.pgn, t, state)
+        frames += self.transport.on_frame(arbitration_id, data, t)
+        for message in self.transport.take_messages():
+            self.stats.received.append(message)
+            self.stats.counters["transport_received"] += 1
+        return frames
+
+    def _answer(self, requester: int, destination: int, pgn: int, t: float, state: State) -> list[TimedFrame]:
+        frames: list[TimedFrame] = []
+        for ecu in self.ecus.values():
+            if ecu.address is None or destination not in (GLOBAL_ADDRESS, ecu.address):
+                continue
+            # A directed request gets a directed (RTS/CTS) answer; a global one a broadcast.
+            reply_to = requester if destination == ecu.address else GLOBAL_ADDRESS
+            if pgn == PGN_DM1:
+                frames += self._send(PGN_DM1, ecu.dm1_payload(), ecu.address, reply_to, t, DM1_PRIORITY)
+            elif pgn in ecu.groups:
+                group = ecu.groups[pgn]
+                for view in _per_axle(state) if group.name == "VW" else (state,):
+                    data = group.encoder.encode(view, self.rng, t)
+                    frames += self._group_frames(group, data, reply_to, t, 0.0)
+            elif destination == ecu.address:
+                frames.append(TimedFrame(0.0, *ack_frame(NACK, pgn, ecu.address, requester)))
+            else:
+                continue
+            self.stats.counters["requests_answered"] += 1
+        return frames

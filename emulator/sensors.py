@@ -1,0 +1,73 @@
+"""Sensor realism: how a measured signal departs from the truth before J1939 quantizes it.
+
+Applied in order: latency (the value sent is an older one), structural vibration, mounting pitch
+(accelerometers), scale error, bias, Gaussian noise, an extra quantization coarser than the SPN's,
+and stuck episodes (the value freezes). Everything random comes from the emulator's seeded
+generator, so a run is reproducible for a seed.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+
+import numpy as np
+
+from bus_profiles import SensorProfile
+
+G = 9.80665
+
+
+class SensorModel:
+    def __init__(self, profile: SensorProfile, phase: float = 0.0) -> None:
+        self.profile = profile
+        self._pitch = math.radians(profile.mount_pitch_deg)
+        self._phase = phase
+        self._times: list[float] = []
+        self._values: list[float] = []
+        self._stuck_until = -math.inf
+        self._held: float | None = None
+        self._last_t: float | None = None
+
+    @property
+    def needs_history(self) -> bool:
+        return self.profile.latency_s > 0
+
+    def observe(self, t: float, value: float) -> None:
+        """Record the true value at ``t`` (every plant step), for a sensor with latency."""
+        self._times.append(t)
+        self._values.append(value)
+        horizon = t - self.profile.latency_s - 0.5
+        if len(self._times) > 256 and self._times[128] < horizon:
+            del self._times[:128], self._values[:128]
+
+    def measure(self, t: float, value: float, grade: float, rng: np.random.Generator) -> float:
+        p = self.profile
+        if p.latency_s > 0 and self._times:
+            i = bisect.bisect_right(self._times, t - p.latency_s)
+            value = self._values[max(i - 1, 0)]
+        if p.vibration_amplitude:
+            omega = 2 * math.pi * p.vibration_hz
+            value += p.vibration_amplitude * (math.sin(omega * t + self._phase) + 0.3 * rng.standard_normal())
+        if self._pitch:
+            # A pitched accelerometer sees part of the vertical specific force g·cos(α).
+            value = value * math.cos(self._pitch) + G * math.cos(math.atan(grade)) * math.sin(self._pitch)
+        value = value * (1.0 + p.scale_error) + p.bias
+        if p.noise_sigma:
+            value += p.noise_sigma * rng.standard_normal()
+        if p.quantization:
+            value = round(value / p.quantization) * p.quantization
+        return self._stuck(t, value, rng)
+
+    def _stuck(self, t: float, value: float, rng: np.random.Generator) -> float:
+        p = self.profile
+        if not p.stuck_per_hour:
+            return value
+        interval = 0.0 if self._last_t is None else t - self._last_t
+        self._last_t = t
+        if t < self._stuck_until and self._held is not None:
+            return self._held
+        if rng.random() < p.stuck_per_hour * interval / 3600.0:
+            self._stuck_until = t + p.stuck_s
+            self._held = value
+        return value
