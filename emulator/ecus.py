@@ -29,6 +29,20 @@ def _switch(condition: bool) -> float:
     return 1.0 if condition else 0.0
 
 
+class Fixed:
+    """A source whose value never changes (a switch the truck never uses, a level it always reports):
+    its raw value is worked out once per encoder rather than per frame."""
+
+    def __init__(self, value: float) -> None:
+        self.value = value
+
+    def __call__(self, state: State) -> float:
+        return self.value
+
+
+fixed = Fixed
+
+
 # Physical value of each signal the emulated truck has, from its state (plant outputs plus driver and
 # road). Anything missing here goes out as not available.
 SOURCES: dict[str, Source] = {
@@ -37,7 +51,7 @@ SOURCES: dict[str, Source] = {
     "DriversDemandEnginePctTorque": lambda s: s["driver_demand_pct"],
     "ActualEnginePctTorque": lambda s: s["indicated_torque_pct"],
     "EngineSpeed": lambda s: s["engine_speed_rpm"],
-    "EngineStarterMode": lambda s: 0.0,
+    "EngineStarterMode": fixed(0.0),
     "EngineDemandPctTorque": lambda s: s["indicated_torque_pct"],
     # EEC2
     "AccelPedal1LowIdleSwitch": lambda s: _switch(s["accel_pedal"] < 0.02),
@@ -50,14 +64,14 @@ SOURCES: dict[str, Source] = {
     # EEC3
     "NominalFrictionPctTorque": lambda s: s["friction_torque_pct"],
     # CCVS1
-    "ParkingBrakeSwitch": lambda s: 0.0,
+    "ParkingBrakeSwitch": fixed(0.0),
     "WheelBasedVehicleSpeed": lambda s: 3.6 * s["speed_mps"],
-    "CruiseControlActive": lambda s: 0.0,
-    "CruiseControlEnableSwitch": lambda s: 0.0,
+    "CruiseControlActive": fixed(0.0),
+    "CruiseControlEnableSwitch": fixed(0.0),
     "BrakeSwitch": lambda s: _switch(s["brake_pedal"] > 0.01),
-    "CruiseControlStates": lambda s: 0.0,
+    "CruiseControlStates": fixed(0.0),
     # ETC1
-    "TransDrivelineEngaged": lambda s: 1.0,
+    "TransDrivelineEngaged": fixed(1.0),
     "TorqueConverterLockupEngaged": lambda s: s["lockup_engaged"],
     "TransShiftInProcess": lambda s: s["shift_in_progress"],
     "TransOutputShaftSpeed": lambda s: (
@@ -69,12 +83,12 @@ SOURCES: dict[str, Source] = {
     "TransActualGearRatio": lambda s: s["gear_ratio"],
     "TransCurrentGear": lambda s: s["gear"],
     # EBC1
-    "ASREngineControlActive": lambda s: 0.0,
-    "ASRBrakeControlActive": lambda s: 0.0,
-    "ABSActive": lambda s: 0.0,
+    "ASREngineControlActive": fixed(0.0),
+    "ASRBrakeControlActive": fixed(0.0),
+    "ABSActive": fixed(0.0),
     "EBSBrakeSwitch": lambda s: _switch(s["brake_pedal"] > 0.01),
     "BrakePedalPosition": lambda s: 100.0 * s["brake_pedal"],
-    "ABSFullyOperational": lambda s: 1.0,
+    "ABSFullyOperational": fixed(1.0),
     # LFE1
     "EngineFuelRate": lambda s: s["fuel_rate_lph"],
     "EngineInstantaneousFuelEconomy": lambda s: (
@@ -84,9 +98,9 @@ SOURCES: dict[str, Source] = {
         min(125.0, s["distance_m"] / 1000.0 / s["fuel_used_l"]) if s["fuel_used_l"] > 0.01 else None
     ),
     # VDC2: a chassis accelerometer measures specific force, so gravity along the slope shows up in it.
-    "SteeringWheelAngle": lambda s: 0.0,
-    "YawRate": lambda s: 0.0,
-    "LateralAcceleration": lambda s: 0.0,
+    "SteeringWheelAngle": fixed(0.0),
+    "YawRate": fixed(0.0),
+    "LateralAcceleration": fixed(0.0),
     "LongitudinalAcceleration": lambda s: s["accel_mps2"] + G * math.sin(math.atan(s["grade"])),
     # ET1, EFL/P1, AMB: the thermal states and oil pressure the plant models, and the air around it.
     "EngineCoolantTemperature": lambda s: s.get("coolant_temp_c"),
@@ -94,18 +108,18 @@ SOURCES: dict[str, Source] = {
     "EngineFuelTemperature1": lambda s: s["ambient_temp_c"] + 15.0,
     "EngineIntercoolerTemperature": lambda s: s["ambient_temp_c"] + 20.0,
     "EngineOilPressure1": lambda s: s.get("oil_pressure_kpa"),
-    "EngineOilLevel": lambda s: 85.0,
-    "EngineCoolantLevel1": lambda s: 95.0,
-    "BarometricPressure": lambda s: 101.0,
+    "EngineOilLevel": fixed(85.0),
+    "EngineCoolantLevel1": fixed(95.0),
+    "BarometricPressure": fixed(101.0),
     "AmbientAirTemperature": lambda s: s["ambient_temp_c"],
     "EngineIntake1AirTemperature": lambda s: s["ambient_temp_c"] + 8.0,
     # SSI: a slope sensor reports the chassis pitch, nose up positive.
     "PitchAngle": lambda s: math.degrees(math.atan(s["grade"])),
-    "RollAngle": lambda s: 0.0,
-    "PitchAngleFigureOfMerit": lambda s: 0.0,  # 0: fully functional
-    "RollAngleFigureOfMerit": lambda s: 0.0,
-    "PitchAndRollCompensated": lambda s: 1.0,
-    "RollAndPitchMeasurementLatency": lambda s: 10.0,
+    "RollAngle": fixed(0.0),
+    "PitchAngleFigureOfMerit": fixed(0.0),  # 0: fully functional
+    "RollAngleFigureOfMerit": fixed(0.0),
+    "PitchAndRollCompensated": fixed(1.0),
+    "RollAndPitchMeasurementLatency": fixed(10.0),
     # HRW: every wheel at vehicle speed (no wheel slip in a longitudinal model).
     **{
         wheel: (lambda s: 3.6 * s["speed_mps"])
@@ -196,6 +210,17 @@ class GroupEncoder:
             for index, signal in enumerate(message.signals)
         ]
         self._delayed = [codec for codec in self.codecs if codec.sensor and codec.sensor.needs_history]
+        # Signals that are not available, or fixed and not noisy, have one raw value for the whole run.
+        self._constant_raws: dict[str, int] = {}
+        self._dynamic: list[_SignalCodec] = []
+        for codec in self.codecs:
+            if codec.source is None:
+                self._constant_raws[codec.name] = codec.na_raw
+            elif isinstance(codec.source, Fixed) and codec.sensor is None:
+                raw = round((codec.source.value - codec.offset) / codec.scale)
+                self._constant_raws[codec.name] = min(max(raw, 0), codec.max_raw)
+            else:
+                self._dynamic.append(codec)
         covered = 0
         for signal in message.signals:
             covered |= ((1 << signal.length) - 1) << signal.start
@@ -211,10 +236,10 @@ class GroupEncoder:
                 codec.sensor.observe(t, value)
 
     def raw_values(self, state: State, rng: np.random.Generator, t: float = 0.0) -> dict[str, int]:
-        raws: dict[str, int] = {}
+        raws = dict(self._constant_raws)
         measured: dict[str, float] = {}
-        for codec in self.codecs:
-            value = codec.source(state) if codec.source is not None else None
+        for codec in self._dynamic:
+            value = codec.source(state)
             if value is None or not math.isfinite(value):
                 raws[codec.name] = codec.na_raw
                 continue

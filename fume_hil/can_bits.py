@@ -6,6 +6,7 @@ bytes) stuff heavier than random data, so the emulator counts the real bits of e
 
 from __future__ import annotations
 
+import re
 from functools import lru_cache
 
 CRC15_POLY = 0x4599  # x^15 + x^14 + x^10 + x^8 + x^7 + x^4 + x^3 + 1
@@ -38,20 +39,22 @@ def _crc15(bits: str) -> int:
     return crc
 
 
+_RUNS = re.compile("0+|1+")
+
+
 def _stuff_bits(bits: str) -> int:
-    """Stuff bits a transmitter inserts: after five equal bits, one of the opposite level, which
-    itself counts towards the next run. Runs are found with str.find rather than bit by bit."""
+    """Stuff bits a transmitter inserts: after five equal bits, one of the opposite level.
+
+    Worked run by run: a run of E equal bits takes E // 5 stuff bits, and when E is a multiple of
+    five the last stuff bit has the next run's level, so it counts as that run's first bit.
+    """
     inserted = 0
-    position = 0
-    while True:
-        zeros, ones = bits.find("00000", position), bits.find("11111", position)
-        if zeros < 0 and ones < 0:
-            return inserted
-        start = ones if zeros < 0 or 0 <= ones < zeros else zeros
-        end = start + 5
-        bits = bits[:end] + ("1" if bits[start] == "0" else "0") + bits[end:]
-        inserted += 1
-        position = end  # the stuffed bit opens the next run
+    carry = 0
+    for run in _RUNS.findall(bits):
+        effective = len(run) + carry
+        inserted += effective // 5
+        carry = 1 if effective % 5 == 0 else 0
+    return inserted
 
 
 @lru_cache(maxsize=16384)

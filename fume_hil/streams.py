@@ -145,6 +145,9 @@ class StreamPublisher:
     def publish(self, name: str, value: float, t_sim: float, **extra: Any) -> Sample:
         sample = Sample(name, float(value), t_sim, time.time(), self._seq[name], extra)
         self._seq[name] += 1
+        self.published += 1
+        if self._session is None and self._file is None:
+            return sample
         line = sample.to_json()
         if self._session is not None:
             publisher = self._publishers.get(name)
@@ -154,7 +157,6 @@ class StreamPublisher:
             publisher.put(line)
         if self._file is not None:
             self._file.write_line(line)
-        self.published += 1
         return sample
 
     def close(self) -> None:

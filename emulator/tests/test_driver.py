@@ -45,8 +45,6 @@ def drive(vehicle_id: str, cycle: DriveCycle) -> Drive:
     settings = RunSettings(vehicle, load_bus_profile(vehicle_id), cycle, PAYLOAD_KG, seed=1)
     with open_plant("builtin") as plant:
         emulation = Emulation(settings, plant)
-        # The driver's view of the plant; runner.py passes it once Emulation builds the driver with it.
-        emulation.driver.plant = emulation.state
         dt = settings.step_s
         steps = round(settings.end_s / dt)
         columns = np.empty((steps, 4))

@@ -1,0 +1,105 @@
+"""Benchmark: plant steps per second through FMPy at the emulator's 10 ms step, against a bare FMU2Slave
+loop measured in the same run, and the real-time factor of whole --afap runs with every J1939 frame
+written to a bus log: the 65 mph cycle, and a one-hour segment of the long-haul cycle.
+
+    python -m tools.benchmarks.emulator_speed
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+from emulator.plant import open_plant
+from emulator.plant.builtin.build import build_fmu
+from emulator.vehicles import load_vehicle
+
+STEPS = 100_000
+DT = 0.01
+
+
+def _bare_fmu_steps_per_s() -> float:
+    """setReal + doStep + getReal straight on FMPy's FMU2Slave: the floor any wrapper adds to."""
+    path = build_fmu()
+    md = read_model_description(path)
+    refs = {v.name: v.valueReference for v in md.modelVariables}
+    unzipped = extract(path)
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier)
+    slave.instantiate()
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    inputs = [refs["accel_pedal"], refs["brake_pedal"], refs["grade"]]
+    outputs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
+    started = time.perf_counter()
+    for step in range(STEPS):
+        slave.setReal(inputs, [0.4, 0.0, 0.01])
+        slave.doStep(step * DT, DT)
+        slave.getReal(outputs)
+    elapsed = time.perf_counter() - started
+    slave.terminate()
+    slave.freeInstance()
+    return STEPS / elapsed
+
+
+def _plant_steps_per_s() -> float:
+    with open_plant("builtin") as plant:
+        plant.initialize(load_vehicle("lmtv").parameters_for(1500.0))
+        started = time.perf_counter()
+        for _ in range(STEPS):
+            plant.set_inputs(0.4, 0.0, 0.01)
+            plant.step(DT)
+            plant.read()
+        return STEPS / (time.perf_counter() - started)
+
+
+def _afap(folder: Path, *args: str) -> dict[str, float]:
+    summary = folder / "summary.json"
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "emulator.cli",
+            "run",
+            *args,
+            "--afap",
+            "--record",
+            str(folder / "bench.blf"),
+            "--no-zenoh",
+            "--quiet",
+            "--summary-json",
+            str(summary),
+        ],
+        check=True,
+    )
+    return json.loads(summary.read_text())
+
+
+def main() -> int:
+    bare = _bare_fmu_steps_per_s()
+    plant = _plant_steps_per_s()
+    print(f"  bare FMU2Slave loop   {bare:10,.0f} steps/s")
+    print(f"  FmuPlant (the seam)   {plant:10,.0f} steps/s = {plant / bare:.2f} x the bare loop")
+    with tempfile.TemporaryDirectory() as folder:
+        for label, args in (
+            ("epa_65mph (690 s)", ("--cycle", "epa_65mph")),
+            ("vecto_long_haul, 1 h", ("--cycle", "vecto_long_haul", "--duration", "3600")),
+        ):
+            f = _afap(Path(folder), *args)
+            print(
+                f"  {label:<22} {f['sim_time_s']:6.0f} s simulated in {f['wall_time_s']:6.1f} s = "
+                f"{f['sim_time_s'] / f['wall_time_s']:5.1f} x real time, {f['frames']:,} frames logged "
+                f"({f['frames'] / f['wall_time_s']:,.0f} frames/s)"
+            )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
