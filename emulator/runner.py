@@ -198,6 +198,9 @@ class Emulation:
 
         outbox.wall_start = time.perf_counter()
         outbox.queue(0.0, network.start(0.0, self.state))
+        # Each tick's frames are built before its deadline, as an ECU fills its transmit buffer
+        # ahead of the slot, so that at the deadline there is only sending left to do.
+        outbox.queue(0.0, network.tick(0.0, self.state))
         step = 0
         try:
             for step in range(steps + 1):
@@ -205,11 +208,11 @@ class Emulation:
                 if realtime:
                     outbox.sleep_until(t)
                     tick_lateness[step] = (time.perf_counter() - outbox.wall_start - t) * 1e3
+                outbox.send_due(t)
                 if inbox is not None:
                     for arbitration_id, data in inbox.drain():
                         outbox.queue(t, network.receive(arbitration_id, data, t, self.state))
-                outbox.queue(t, network.tick(t, self.state))
-                outbox.send_due(t)
+                    outbox.send_due(t)
                 if t >= next_truth - 1e-9:
                     truth.publish(t, self.truth())
                     next_truth += TRUTH_PERIOD_S
@@ -230,6 +233,7 @@ class Emulation:
                 speed_error_sq += speed_error * speed_error
                 self._advance(t, dt)
                 network.observe(t + dt, self.state)
+                outbox.queue(t + dt, network.tick(t + dt, self.state))
                 # Frames due inside this step (BAM packets, jittered groups) leave at their own time.
                 outbox.send_due(t + dt - 1e-9)
         except KeyboardInterrupt:

@@ -14,7 +14,7 @@ import j1939
 import bus_profiles
 from fume_hil.bus import open_bus
 from fume_hil.j1939.dm1 import decode_dm1
-from tools.processes import spawn, wait_for
+from tools.processes import record_afap, spawn, wait_for
 
 DTCS = [(110, 0, 3), (100, 1, 1), (190, 2, 5)]
 
@@ -34,22 +34,7 @@ def test_the_dbc_loads_in_canmatrix(tmp_path):
 
 def test_a_recorded_candump_log_decodes_with_the_cantools_cli(tmp_path):
     log = tmp_path / "run.log"
-    subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "emulator.cli",
-            "run",
-            "--duration",
-            "3",
-            "--afap",
-            "--record",
-            str(log),
-            "--no-zenoh",
-            "--quiet",
-        ],
-        check=True,
-    )
+    record_afap(log, "--duration", "3")
     dbc = tmp_path / "fume_j1939.dbc"
     dbc.write_text(bus_profiles.dbc_text())
     # Match on the PGN bits only: the DBC holds one message per PGN with source address 0xFE.

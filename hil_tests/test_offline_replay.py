@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 from fume_hil.streams import read_jsonl
+from tools.processes import record_afap
 from tools.scoring import by_name, score
 
 
@@ -19,27 +20,20 @@ def _run(module: str, *args: str) -> subprocess.CompletedProcess:
 
 def _record(tmp_path, name: str, seed: int = 7):
     log, truth = tmp_path / f"{name}.blf", tmp_path / f"{name}.truth.jsonl"
-    _run(
-        "emulator.cli",
-        "run",
+    route = ("--route", "epa_55mph", "--route-start-m", "1000")
+    record_afap(
+        log,
         "--vehicle",
         "lmtv",
         "--cycle",
         "hhddt_transient",
-        "--route",
-        "epa_55mph",
-        "--route-start-m",
-        "1000",
+        *route,
         "--payload-kg",
         "1500",
         "--seed",
         str(seed),
-        "--afap",
-        "--record",
-        str(log),
         "--truth",
         str(truth),
-        "--no-zenoh",
     )
     return log, truth
 

@@ -57,6 +57,28 @@ def spawn(module: str, args: Sequence[str], log: Path | None = None) -> subproce
             stream.close()
 
 
+def record_afap(log: Path, *args: str, timeout_s: float = 900.0) -> subprocess.CompletedProcess:
+    """``fume-emulator run ... --afap --record LOG``, zenoh off; raises if the emulator fails."""
+    return subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "emulator.cli",
+            "run",
+            *args,
+            "--afap",
+            "--record",
+            str(log),
+            "--no-zenoh",
+            "--quiet",
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+    )
+
+
 def stop(process: subprocess.Popen, timeout_s: float = 15.0) -> int:
     """SIGTERM, then SIGKILL if it does not finish writing in time."""
     if process.poll() is None:

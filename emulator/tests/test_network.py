@@ -114,3 +114,18 @@ def test_stress_profile_fills_the_bus_to_its_target_load():
     bits = sum(extended_frame_bits(i, d) for t, i, d in sent if t >= 1.0)
     load = bits / 2.0 / 250_000
     assert 0.75 <= load <= 0.85, load
+
+
+def test_drop_rate_and_jitter_shape_a_groups_frames():
+    network = _network()
+    profile = network.profile
+    messages = dict(profile.messages)
+    messages["EEC1"] = dataclasses.replace(messages["EEC1"], drop_rate=0.1, jitter_s=0.004)
+    network = Network(dataclasses.replace(profile, messages=messages), np.random.default_rng(5))
+    sent = _run(network, 20.0)
+    eec1 = np.array([t for t, i, _ in sent if split_id(i).pgn == 0xF004])
+    assert 0.85 * 1000 <= eec1.size <= 0.95 * 1000  # 1000 deadlines in 20 s, a tenth dropped
+    offsets = (eec1 - 0.09) % 0.02  # EEC1's deadlines fall on its 10 ms phase, every 20 ms
+    offsets = np.where(offsets > 0.015, offsets - 0.02, offsets)
+    assert offsets.min() >= -1e-9 and offsets.max() <= 0.004 + 1e-9 and offsets.std() > 0.0005
+    assert network.stats.counters["dropped"] == 1000 - eec1.size

@@ -8,7 +8,6 @@ written to a bus log: the 65 mph cycle, and a one-hour segment of the long-haul 
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 import tempfile
 import time
@@ -20,6 +19,7 @@ from fmpy.fmi2 import FMU2Slave
 from emulator.plant import open_plant
 from emulator.plant.builtin.build import build_fmu
 from emulator.vehicles import load_vehicle
+from tools.processes import record_afap
 
 STEPS = 100_000
 DT = 0.01
@@ -62,23 +62,7 @@ def _plant_steps_per_s() -> float:
 
 def _afap(folder: Path, *args: str) -> dict[str, float]:
     summary = folder / "summary.json"
-    subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "emulator.cli",
-            "run",
-            *args,
-            "--afap",
-            "--record",
-            str(folder / "bench.blf"),
-            "--no-zenoh",
-            "--quiet",
-            "--summary-json",
-            str(summary),
-        ],
-        check=True,
-    )
+    record_afap(folder / "bench.blf", *args, "--summary-json", str(summary))
     return json.loads(summary.read_text())
 
 

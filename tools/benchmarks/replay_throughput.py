@@ -7,7 +7,6 @@ same run on the same recording: reading the log alone, and reading plus J1939 de
 from __future__ import annotations
 
 import argparse
-import subprocess
 import sys
 import tempfile
 import time
@@ -16,6 +15,7 @@ from pathlib import Path
 from fume_agent.bus_input import recorded_frames
 from fume_agent.decoder import J1939Decoder
 from fume_agent.pipeline import WANTED_GROUPS, Pipeline
+from tools.processes import record_afap
 
 
 def _timed(label: str, work) -> float:
@@ -35,24 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as folder:
         log = Path(folder) / "bench.blf"
         print(f"recording {args.duration:.0f} s of {args.cycle} at --afap ...", flush=True)
-        subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "emulator.cli",
-                "run",
-                "--cycle",
-                args.cycle,
-                "--duration",
-                str(args.duration),
-                "--afap",
-                "--record",
-                str(log),
-                "--no-zenoh",
-                "--quiet",
-            ],
-            check=True,
-        )
+        record_afap(log, "--cycle", args.cycle, "--duration", str(args.duration))
 
         def read_only() -> int:
             return sum(1 for _ in recorded_frames(log))
