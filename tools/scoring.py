@@ -21,6 +21,7 @@ GRADE_WARMUP_S = 10.0
 class Score:
     final_mass_error_pct: float
     mass_converged_after_s: float  # since the first estimate; inf if never within tolerance to the end
+    mass_within_2pct_after_s: float
     grade_rms_pct: float  # in percent grade, after GRADE_WARMUP_S
     max_estimate_gap_s: float
     estimates: int
@@ -30,7 +31,8 @@ class Score:
     def describe(self) -> str:
         return (
             f"final mass error {self.final_mass_error_pct:+.2f} %, "
-            f"mass within {100 * MASS_TOLERANCE:.0f} % from {self.mass_converged_after_s:.1f} s on, "
+            f"mass within {100 * MASS_TOLERANCE:.0f} % from {self.mass_converged_after_s:.1f} s on "
+            f"(within 2 % from {self.mass_within_2pct_after_s:.1f} s), "
             f"grade RMS error {self.grade_rms_pct:.3f} % grade, "
             f"longest gap between estimates {self.max_estimate_gap_s:.2f} s, "
             f"frame-to-estimate latency p50 {self.latency_p50_ms:.1f} ms / p99 {self.latency_p99_ms:.1f} ms"
@@ -85,6 +87,7 @@ def score(truth: dict[str, list[Sample]], estimates: dict[str, list[Sample]], li
     return Score(
         final_mass_error_pct=100 * float(mass_error[-1]),
         mass_converged_after_s=convergence_time(mass_t, mass_error, MASS_TOLERANCE),
+        mass_within_2pct_after_s=convergence_time(mass_t, mass_error, 0.02),
         grade_rms_pct=100 * float(np.sqrt(np.mean(grade_error**2))) if grade_error.size else math.nan,
         max_estimate_gap_s=float(gaps.max()),
         estimates=sum(len(stream) for stream in estimates.values()),
