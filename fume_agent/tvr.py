@@ -32,8 +32,9 @@ Defaults, measured on the test signal of ``tests/test_tvr.py`` (acceleration ste
 acceleration (0.8 m/s² sine, 30 s period, where TVR matches Savitzky-Golay: 0.007 / 0.014):
 α = 0.003 is ~10 % better on steps at 1/256 km/h but ~55 % worse on the sine, α = 0.03 the
 reverse (+20 % steps, -30 % sine); ε = 1e-3 gains ~10 % on steps, loses ~70 % on the sine and
-needs ~40 instead of ~25 iterations.  ``tvr_diff`` takes ≈ 0.17 s on 100 000 samples of a
-random step-acceleration drive (21 iterations at ≈ 8 ms each, 2-core dev machine).
+needs more iterations (figures above at the earlier tolerance of 1e-6).  ``tvr_diff`` takes
+≈ 0.2 s on 100 000 samples of a random step-acceleration drive at the default tolerance (23
+iterations of ≈ 8 ms, 2-core dev machine; ``python -m tools.benchmarks.tvr_speed``).
 
 Streaming RMS error versus lag (1/256 km/h; 0.5 km/h in brackets): 0.5 s → 0.039 (0.041),
 1.0 s → 0.029 (0.032), 1.5 s → 0.027 (0.030), 2.0 s → 0.027 (0.030), identical for 10, 15 and
@@ -42,6 +43,7 @@ is at least 1.5 s (data time) newer, so the latency is lag_s to lag_s + dt, at �
 per 10 Hz sample.
 """
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,6 +52,10 @@ from scipy.linalg import get_lapack_funcs
 
 DEFAULT_ALPHA = 0.01  # m·s
 DEFAULT_EPS = 1e-2  # (m/s³)²
+# Lagged diffusivity converges linearly: stopping at a relative update of 1e-6 leaves the derivative
+# 7 % (RMS) worse than the exact minimiser's on 100,000 samples of 10 Hz speed; 3e-7 is within 4 %
+# in 23 iterations, 0.2 s (python -m tools.benchmarks.tvr_speed).
+DEFAULT_TOL = 3e-7
 DEFAULT_WINDOW_S = 10.0
 DEFAULT_LAG_S = 1.5
 _MIN_SAMPLES = 5  # below this the second-order end formulas and D2 have nothing to act on
@@ -90,14 +96,16 @@ def tvr_diff(
     dt: float,
     alpha: float = DEFAULT_ALPHA,
     eps: float = DEFAULT_EPS,
-    max_iter: int = 50,
-    tol: float = 1e-6,
+    max_iter: int = 200,
+    tol: float = DEFAULT_TOL,
     initial: ArrayLike | None = None,
+    progress: Callable[[int, float], None] | None = None,
 ) -> TvrResult:
     """TV-regularized derivative of uniformly sampled ``y`` (period ``dt`` s).
 
     Iterates lagged diffusivity from ``s_0 = initial`` (default ``y``; a previous window's solution
-    is a far better start, which the streaming variant uses) until ``‖s_{k+1} - s_k‖ <= tol ‖s_{k+1}‖`` or
+    is a far better start, which the streaming variant uses; ``progress(iteration, relative_change)``
+    is called after each iteration, for long batch runs) until ``‖s_{k+1} - s_k‖ <= tol ‖s_{k+1}‖`` or
     ``max_iter``; ``converged`` is False in the latter case and the last iterate is returned.
     The derivative is ``np.gradient(s, dt, edge_order=2)``: centred inside, second-order
     one-sided at the ends, so it is aligned with the input samples.
@@ -135,7 +143,10 @@ def tvr_diff(
             raise np.linalg.LinAlgError(f"banded Cholesky failed (info={info})")
         step = s_new - s
         s = s_new
-        if step @ step <= tol * tol * (s @ s):
+        relative_change_sq = (step @ step) / max(s @ s, 1e-300)
+        if progress is not None:
+            progress(k, relative_change_sq**0.5)
+        if relative_change_sq <= tol * tol:
             return TvrResult(np.gradient(s, dt, edge_order=2), s, k, True)
     return TvrResult(np.gradient(s, dt, edge_order=2), s, max_iter, False)
 
@@ -178,7 +189,7 @@ def tvr_window_update(
     alpha: float = DEFAULT_ALPHA,
     eps: float = DEFAULT_EPS,
     max_iter: int = 200,
-    tol: float = 1e-6,
+    tol: float = DEFAULT_TOL,
     solve_each_sample: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, TvrWindowState]:
     """Append samples, return ``(t_out, a_out, s_out, new_state)`` for samples now ``lag_s`` old.
@@ -191,8 +202,8 @@ def tvr_window_update(
     of the preceding ``window_s`` seconds, and samples that have just become ``lag_s`` old are
     emitted from that solve, so the output depends only on the data, not on how it is chunked
     into calls.  ``t_out`` are the input times; a window whose solve did not converge emits NaN
-    rather than an unconverged estimate.  ``max_iter`` defaults higher than in ``tvr_diff``:
-    window solves are cheap and a few (on 0.5 km/h quantisation ~15 %) need 50-65 iterations.
+    rather than an unconverged estimate.  Window solves are cheap, and a few (on 0.5 km/h
+    quantisation ~15 %) need 50-65 iterations, hence the cap of 200.
 
     ``solve_each_sample=False`` solves once per call, on the window ending at its newest sample,
     and emits every sample due by then from that one solve: a call of k samples costs one solve

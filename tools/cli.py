@@ -6,13 +6,14 @@ import argparse
 import sys
 
 from fume_hil.errors import InputError
-from tools import demo
+from tools import demo, tvr
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="fume", description=__doc__)
     subparsers = parser.add_subparsers(dest="command", required=True)
-    demo.add_parser(subparsers)
+    for command in (demo, tvr):
+        command.add_parser(subparsers)
     args = parser.parse_args(argv)
     try:
         return args.func(args)

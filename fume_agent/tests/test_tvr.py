@@ -51,7 +51,7 @@ def test_beats_finite_differences_and_savgol(q: float) -> None:
     _, a, y = _measured(dt, q)
     res = tvr_diff(y, dt)
     assert isinstance(res, TvrResult)
-    assert res.converged and res.iterations < 50
+    assert res.converged and res.iterations < 100  # at the default tolerance, 3e-7
     assert res.derivative.shape == res.smoothed.shape == y.shape
     err_tvr = _rms(res.derivative - a)
     err_fd = _rms(np.gradient(y, dt) - a)
