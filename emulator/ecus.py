@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cantools
 import numpy as np
@@ -210,10 +210,22 @@ class GroupEncoder:
             for index, signal in enumerate(message.signals)
         ]
         self._delayed = [codec for codec in self.codecs if codec.sensor and codec.sensor.needs_history]
+        covered = 0
+        for signal in message.signals:
+            covered |= ((1 << signal.length) - 1) << signal.start
+        self._padding = ((1 << (8 * message.length)) - 1) & ~covered
+        names = {signal.name for signal in message.signals}
+        # A percent torque extended by its fractional SPN is measured once and split over both.
+        by_name = {codec.name: codec for codec in self.codecs}
+        pair = next((p for p in FRACTIONAL_EXTENSIONS.items() if set(p) <= names), None)
+        self._fraction = by_name[pair[0]] if pair else None
+        self._whole = by_name[pair[1]] if pair and by_name[pair[1]].source is not None else None
         # Signals that are not available, or fixed and not noisy, have one raw value for the whole run.
         self._constant_raws: dict[str, int] = {}
         self._dynamic: list[_SignalCodec] = []
         for codec in self.codecs:
+            if codec is self._fraction and self._whole is not None:
+                continue  # written with its whole
             if codec.source is None:
                 self._constant_raws[codec.name] = codec.na_raw
             elif isinstance(codec.source, Fixed) and codec.sensor is None:
@@ -221,12 +233,13 @@ class GroupEncoder:
                 self._constant_raws[codec.name] = min(max(raw, 0), codec.max_raw)
             else:
                 self._dynamic.append(codec)
-        covered = 0
-        for signal in message.signals:
-            covered |= ((1 << signal.length) - 1) << signal.start
-        self._padding = ((1 << (8 * message.length)) - 1) & ~covered
-        names = {signal.name for signal in message.signals}
-        self._fractions = [pair for pair in FRACTIONAL_EXTENSIONS.items() if set(pair) <= names]
+        self._constant_word = self._padding
+        for name, raw in self._constant_raws.items():
+            self._constant_word |= raw << by_name[name].start
+
+    @property
+    def has_latency(self) -> bool:
+        return bool(self._delayed)
 
     def observe(self, t: float, state: State) -> None:
         """Called every plant step: sensors with latency remember what they will send later."""
@@ -235,26 +248,42 @@ class GroupEncoder:
             if value is not None:
                 codec.sensor.observe(t, value)
 
-    def raw_values(self, state: State, rng: np.random.Generator, t: float = 0.0) -> dict[str, int]:
-        raws = dict(self._constant_raws)
-        measured: dict[str, float] = {}
+    def _dynamic_raws(
+        self, state: State, rng: np.random.Generator, t: float
+    ) -> list[tuple[_SignalCodec, int]]:
+        """Raw values of the signals that change: measured, quantized, clamped to the valid range."""
+        raws = []
+        whole, whole_value = self._whole, None
         for codec in self._dynamic:
             value = codec.source(state)
             if value is None or not math.isfinite(value):
-                raws[codec.name] = codec.na_raw
+                raws.append((codec, codec.na_raw))
                 continue
             if codec.sensor is not None:
                 value = codec.sensor.measure(t, value, state["grade"], rng)
-            measured[codec.name] = value
+            if codec is whole:
+                whole_value = value
+                continue
             raw = round((value - codec.offset) / codec.scale)
-            raws[codec.name] = min(max(raw, 0), codec.max_raw)
-        for fraction, whole in self._fractions:
-            if whole in measured:
-                raws[whole], raws[fraction] = _split_fraction(measured[whole] + 125.0)
+            raws.append((codec, 0 if raw < 0 else codec.max_raw if raw > codec.max_raw else raw))
+        if whole is not None:
+            if whole_value is None:
+                raws += [(whole, whole.na_raw), (self._fraction, self._fraction.na_raw)]
+            else:
+                whole_raw, fraction_raw = _split_fraction(whole_value + 125.0)
+                raws += [(whole, whole_raw), (self._fraction, fraction_raw)]
+        return raws
+
+    def raw_values(self, state: State, rng: np.random.Generator, t: float = 0.0) -> dict[str, int]:
+        raws = dict(self._constant_raws)
+        raws.update((codec.name, raw) for codec, raw in self._dynamic_raws(state, rng, t))
         return raws
 
     def encode(self, state: State, rng: np.random.Generator, t: float = 0.0) -> bytes:
-        return self.pack(self.raw_values(state, rng, t))
+        word = self._constant_word
+        for codec, raw in self._dynamic_raws(state, rng, t):
+            word |= raw << codec.start
+        return word.to_bytes(self.message.length, "little")
 
     def pack(self, raws: Mapping[str, int]) -> bytes:
         """The data bytes for raw values, unused bits set to 1."""
@@ -279,10 +308,10 @@ class Group:
     drop_rate: float
     jitter_s: float
     encoder: GroupEncoder
+    arbitration_id: int = field(init=False)
 
-    @property
-    def arbitration_id(self) -> int:
-        return frame_id(self.pgn, self.source_address, self.priority)
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "arbitration_id", frame_id(self.pgn, self.source_address, self.priority))
 
 
 def build_groups(profile: BusProfile) -> list[Group]:

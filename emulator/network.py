@@ -12,6 +12,7 @@ with a delay from now); the runner owns the clock and the bus.
 
 from __future__ import annotations
 
+import heapq
 from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -33,6 +34,7 @@ DM1_PRIORITY = 6
 FILLER_PGN_BASE = 0xFF00  # proprietary B: what other ECUs of a real truck fill the bus with
 TICK_S = 0.01
 MAX_WAITING_TRANSFERS = 32
+TRANSPORT_POLL_S = 0.05
 
 State = Mapping[str, float]
 
@@ -81,7 +83,10 @@ class Network:
         self.rng = rng
         groups = build_groups(profile)
         self.periodic = [group for group in groups if group.period_s > 0]
-        self._next_due = [group.phase_s for group in self.periodic]
+        # (next deadline, group index): a tick looks only at the groups that are due.
+        self._due = [(group.phase_s, index) for index, group in enumerate(self.periodic)]
+        heapq.heapify(self._due)
+        self._delayed = [group for group in self.periodic if group.encoder.has_latency]
         self.ecus: dict[str, VirtualEcu] = {}
         for index, (name, ecu) in enumerate(profile.ecus.items()):
             claim_name = Name(
@@ -100,7 +105,9 @@ class Network:
             )
         self.transport = TransportManager({ecu.address for ecu in profile.ecus.values()})
         self.stats = NetworkStats(transport_counters=self.transport.counters)
-        self._waiting: list[tuple[int, bytes, int, int, int]] = []  # transfers behind a running session
+        self._waiting: list[tuple[int, bytes, int, int, int]] = []
+        self._next_dm1_s = min(ecu.next_dm1_s for ecu in self.ecus.values())
+        self._next_poll_s = 0.0  # transfers behind a running session
         self._filler_bits_per_tick = 0.0
         self._filler_debt = 0.0  # bits the filler still owes the target load
 
@@ -115,10 +122,11 @@ class Network:
     def tick(self, t: float, state: State) -> list[TimedFrame]:
         """Frames due at ``t``: periodic groups (with their drop rate and jitter), DM1, filler, TP timers."""
         frames: list[TimedFrame] = []
-        for index, group in enumerate(self.periodic):
-            if self._next_due[index] > t + 1e-9:
-                continue
-            self._next_due[index] += group.period_s
+        due = self._due
+        while due[0][0] <= t + 1e-9:
+            deadline, index = due[0]
+            group = self.periodic[index]
+            heapq.heapreplace(due, (deadline + group.period_s, index))
             ecu = self.ecus[group.ecu]
             if not ecu.claimer.can_transmit(t) or ecu.address != group.source_address:
                 continue  # an ECU that lost its address goes quiet
@@ -127,7 +135,24 @@ class Network:
                 self.stats.counters["dropped"] += 1
                 continue
             delay = group.jitter_s * self.rng.random() if group.jitter_s else 0.0
-            frames += self._group_frames(group, data, GLOBAL_ADDRESS, t, delay)
+            if group.length <= 8:
+                frames.append(TimedFrame(delay, group.arbitration_id, data))
+            else:
+                frames += self._send(group.pgn, data, group.source_address, GLOBAL_ADDRESS, t, group.priority)
+        if t + 1e-9 >= self._next_dm1_s:
+            frames += self._dm1(t)
+        # Transport timers count in hundreds of milliseconds: every 50 ms is poll enough.
+        if t + 1e-9 >= self._next_poll_s:
+            self._next_poll_s += TRANSPORT_POLL_S
+            frames += self.transport.poll(t)
+        if self._waiting:
+            frames += self._retry_waiting(t)
+        if self._filler_bits_per_tick:
+            frames += self._filler(sum(extended_frame_bits(f.arbitration_id, f.data) for f in frames))
+        return frames
+
+    def _dm1(self, t: float) -> list[TimedFrame]:
+        frames: list[TimedFrame] = []
         for ecu in self.ecus.values():
             if t + 1e-9 >= ecu.next_dm1_s:
                 ecu.next_dm1_s += DM1_PERIOD_S
@@ -135,16 +160,12 @@ class Network:
                     frames += self._send(
                         PGN_DM1, ecu.dm1_payload(), ecu.address, GLOBAL_ADDRESS, t, DM1_PRIORITY
                     )
-        frames += self.transport.poll(t)
-        if self._waiting:
-            frames += self._retry_waiting(t)
-        if self._filler_bits_per_tick:
-            frames += self._filler(sum(extended_frame_bits(f.arbitration_id, f.data) for f in frames))
+        self._next_dm1_s = min(ecu.next_dm1_s for ecu in self.ecus.values())
         return frames
 
     def observe(self, t: float, state: State) -> None:
         """Every plant step: sensors with latency record the truth they will report later."""
-        for group in self.periodic:
+        for group in self._delayed:
             group.encoder.observe(t, state)
 
     def _group_frames(

@@ -13,6 +13,7 @@ import queue
 import threading
 import time
 from array import array
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -279,13 +280,17 @@ class _Outbox:
         self.realtime = realtime
         self.wall_start = time.perf_counter()
         self._heap: list[tuple[float, int, int, bytes]] = []
+        self._now: deque[tuple[float, int, bytes]] = deque()
         self._order = 0
         self.lateness_ms = array("f")  # per frame sent live: how long after its deadline it left
 
     def queue(self, t: float, timed: list[TimedFrame]) -> None:
-        for frame in timed:
-            self._order += 1  # keeps frames of one instant in the order they were made
-            heapq.heappush(self._heap, (t + frame.delay_s, self._order, frame.arbitration_id, frame.data))
+        for delay, arbitration_id, data in timed:
+            if delay:
+                self._order += 1  # keeps frames of one instant in the order they were made
+                heapq.heappush(self._heap, (t + delay, self._order, arbitration_id, data))
+            else:
+                self._now.append((t, arbitration_id, data))
 
     def sleep_until(self, t: float) -> None:
         delay = self.wall_start + t - time.perf_counter()
@@ -293,9 +298,16 @@ class _Outbox:
             time.sleep(delay)
 
     def send_due(self, until: float) -> None:
-        heap = self._heap
-        while heap and heap[0][0] <= until + 1e-9:
-            due, _, arbitration_id, data = heapq.heappop(heap)
+        heap, now, limit = self._heap, self._now, until + 1e-9
+        while True:
+            # Undelayed frames are queued in time order already; only delayed ones need the heap.
+            take_now = bool(now) and now[0][0] <= limit and (not heap or now[0][0] <= heap[0][0])
+            if take_now:
+                due, arbitration_id, data = now.popleft()
+            elif heap and heap[0][0] <= limit:
+                due, _, arbitration_id, data = heapq.heappop(heap)
+            else:
+                return
             if self.realtime:
                 self.sleep_until(due)
                 self.lateness_ms.append((time.perf_counter() - self.wall_start - due) * 1e3)

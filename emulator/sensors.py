@@ -16,6 +16,7 @@ import numpy as np
 from bus_profiles import SensorProfile
 
 G = 9.80665
+NORMAL_BLOCK = 1024
 
 
 class SensorModel:
@@ -28,6 +29,13 @@ class SensorModel:
         self._stuck_until = -math.inf
         self._held: float | None = None
         self._last_t: float | None = None
+        self._normals: list[float] = []
+
+    def _normal(self, rng: np.random.Generator) -> float:
+        # Drawn a block at a time: one scalar draw costs about as much as a block of a thousand.
+        if not self._normals:
+            self._normals = rng.standard_normal(NORMAL_BLOCK).tolist()
+        return self._normals.pop()
 
     @property
     def needs_history(self) -> bool:
@@ -54,7 +62,7 @@ class SensorModel:
             value = value * math.cos(self._pitch) + G * math.cos(math.atan(grade)) * math.sin(self._pitch)
         value = value * (1.0 + p.scale_error) + p.bias
         if p.noise_sigma:
-            value += p.noise_sigma * rng.standard_normal()
+            value += p.noise_sigma * self._normal(rng)
         if p.quantization:
             value = round(value / p.quantization) * p.quantization
         return self._stuck(t, value, rng)

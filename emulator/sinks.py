@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import multiprocessing
+import multiprocessing.connection
 import time
 from pathlib import Path
 
@@ -14,17 +16,82 @@ from fume_hil.viz import RerunLog
 LOG_SUFFIXES = (".blf", ".asc", ".log", ".csv", ".mf4")
 
 
-def open_log_writer(path: Path) -> can.Listener:
-    """A python-can writer chosen by suffix, as ``can.Logger`` does; refuses suffixes it cannot replay."""
+class LogWriter:
+    """A python-can writer chosen by suffix, as ``can.Logger`` does, in this process."""
+
+    def __init__(self, path: Path) -> None:
+        self._logger = can.Logger(str(path))
+
+    def write(self, timestamp: float, arbitration_id: int, data: bytes) -> None:
+        self._logger.on_message_received(
+            can.Message(timestamp=timestamp, arbitration_id=arbitration_id, data=data, is_extended_id=True)
+        )
+
+    def stop(self) -> None:
+        self._logger.stop()
+
+
+class BackgroundLogWriter:
+    """The same writer in a process of its own, fed in batches.
+
+    In an as-fast-as-possible run, building and writing log records is a third of the work while
+    the machine's second core idles. If the emulator dies, the writer sees the pipe close and
+    finishes the file with what it was sent.
+    """
+
+    BATCH = 4096
+
+    def __init__(self, path: Path) -> None:
+        context = multiprocessing.get_context("spawn")  # no fork of a process that runs zenoh and an FMU
+        self._receiver, self._sender = context.Pipe(duplex=False)
+        self._process = context.Process(target=_write_batches, args=(str(path), self._receiver), daemon=True)
+        self._process.start()
+        self._batch: list[tuple[float, int, bytes]] = []
+
+    def write(self, timestamp: float, arbitration_id: int, data: bytes) -> None:
+        self._batch.append((timestamp, arbitration_id, data))
+        if len(self._batch) >= self.BATCH:
+            self._sender.send(self._batch)
+            self._batch = []
+
+    def stop(self) -> None:
+        if self._batch:
+            self._sender.send(self._batch)
+            self._batch = []
+        self._sender.send(None)
+        self._sender.close()
+        self._process.join()
+        if self._process.exitcode != 0:
+            raise RuntimeError(f"the bus log writer failed (exit status {self._process.exitcode})")
+
+
+def _write_batches(path: str, batches: multiprocessing.connection.Connection) -> None:
+    writer = LogWriter(Path(path))
+    try:
+        while True:
+            try:
+                batch = batches.recv()
+            except EOFError:
+                break
+            if batch is None:
+                break
+            for timestamp, arbitration_id, data in batch:
+                writer.write(timestamp, arbitration_id, data)
+    finally:
+        writer.stop()
+
+
+def open_log_writer(path: Path, background: bool = False) -> LogWriter | BackgroundLogWriter:
+    """A writer for ``path``; refuses suffixes the agent cannot replay."""
     if path.suffix.lower() not in LOG_SUFFIXES:
         raise ValueError(f"{path}: unsupported bus log suffix (use one of {', '.join(LOG_SUFFIXES)})")
-    return can.Logger(str(path))
+    return BackgroundLogWriter(path) if background else LogWriter(path)
 
 
 class FrameSink:
     """Frames at simulation time ``t``: onto a live bus (stamped with wall time) and/or into a log."""
 
-    def __init__(self, bus: can.BusABC | None, log: can.Listener | None) -> None:
+    def __init__(self, bus: can.BusABC | None, log: LogWriter | BackgroundLogWriter | None) -> None:
         self.bus = bus
         self.log = log
         self.frames = 0
@@ -32,19 +99,18 @@ class FrameSink:
         self.send_errors = 0
 
     def emit(self, t_sim: float, arbitration_id: int, data: bytes) -> None:
-        message = can.Message(
-            timestamp=time.time() if self.bus is not None else t_sim,
-            arbitration_id=arbitration_id,
-            data=data,
-            is_extended_id=True,
-        )
+        timestamp = t_sim
         if self.bus is not None:
+            timestamp = time.time()
+            message = can.Message(
+                timestamp=timestamp, arbitration_id=arbitration_id, data=data, is_extended_id=True
+            )
             try:
                 self.bus.send(message)
             except can.CanError:
                 self.send_errors += 1
         if self.log is not None:
-            self.log.on_message_received(message)
+            self.log.write(timestamp, arbitration_id, data)
         self.frames += 1
         self.bits += extended_frame_bits(arbitration_id, data)
 

@@ -57,21 +57,84 @@ def _stuff_bits(bits: str) -> int:
     return inserted
 
 
-@lru_cache(maxsize=16384)
-def extended_frame_bits(arbitration_id: int, data: bytes) -> int:
-    """Bits on the wire, SOF to intermission, of an extended-identifier data frame."""
-    dlc = len(data)
-    head = (
+def _header_bits(arbitration_id: int, dlc: int) -> str:
+    return (
         "0"  # SOF
         + format(arbitration_id >> 18, "011b")  # base identifier
         + "11"  # SRR, IDE (recessive)
         + format(arbitration_id & 0x3FFFF, "018b")  # identifier extension
         + "000"  # RTR, r1, r0
         + format(dlc, "04b")
-        + (format(int.from_bytes(data, "big"), f"0{8 * dlc}b") if dlc else "")
     )
+
+
+def reference_frame_bits(arbitration_id: int, data: bytes) -> int:
+    """The definition, bit string by bit string; ``extended_frame_bits`` must agree (tested)."""
+    head = _header_bits(arbitration_id, len(data)) + "".join(format(byte, "08b") for byte in data)
     stuffed_region = head + format(_crc15(head), "015b")
     return len(stuffed_region) + _stuff_bits(stuffed_region) + TRAILER_BITS
+
+
+# --- the same count a byte at a time ---------------------------------------------------------------
+# The transmitter's stuffing state is (level of the last bit sent, length of its run, 1..4): a run
+# of five is broken at once. Tables map (state, byte) to (next state, stuff bits inserted), so the
+# data field costs one lookup per byte; the header, fixed per identifier and length, is cached.
+
+_STATES = [(level, run) for level in (0, 1) for run in range(1, 5)]
+_STATE_INDEX = {state: index for index, state in enumerate(_STATES)}
+
+
+def _advance(state: tuple[int, int], bits: str) -> tuple[tuple[int, int], int]:
+    level, run = state
+    inserted = 0
+    for char in bits:
+        bit = char == "1"
+        run = run + 1 if bit == level else 1
+        level = bit
+        if run == 5:
+            inserted += 1
+            level, run = (not bit), 1
+    return (int(level), run), inserted
+
+
+def _stuff_table(width: int) -> list[list[tuple[int, int]]]:
+    return [
+        [
+            (_STATE_INDEX[next_state], inserted)
+            for next_state, inserted in (
+                _advance(state, format(value, f"0{width}b")) for value in range(1 << width)
+            )
+        ]
+        for state in _STATES
+    ]
+
+
+_STUFF_8 = _stuff_table(8)
+_STUFF_7 = _stuff_table(7)
+
+
+@lru_cache(maxsize=4096)
+def _header_state(arbitration_id: int, dlc: int) -> tuple[int, int, int]:
+    """(CRC register, stuffing state index, stuff bits) after the header of this identifier and length."""
+    head = _header_bits(arbitration_id, dlc)
+    # SOF is dominant after an idle (recessive) bus, so it opens a run of its own.
+    (state, inserted) = _advance((1, 1), head)
+    return _crc15(head), _STATE_INDEX[state], inserted
+
+
+@lru_cache(maxsize=16384)
+def extended_frame_bits(arbitration_id: int, data: bytes) -> int:
+    """Bits on the wire, SOF to intermission, of an extended-identifier data frame."""
+    crc, state, inserted = _header_state(arbitration_id, len(data))
+    stuff8 = _STUFF_8
+    for byte in data:
+        crc = ((crc << 8) & 0x7FFF) ^ _CRC15_TABLE[((crc >> 7) ^ byte) & 0xFF]
+        state, extra = stuff8[state][byte]
+        inserted += extra
+    state, extra = _STUFF_7[state][crc >> 8]  # the CRC's 15 bits: 7, then 8
+    inserted += extra
+    inserted += _STUFF_8[state][crc & 0xFF][1]
+    return 54 + 8 * len(data) + inserted + TRAILER_BITS
 
 
 def frames_per_second_at_load(bitrate: int, load: float, bits_per_frame: float) -> float:

@@ -82,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as err:
         raise InputError("--plant", str(err)) from None
     try:
-        log = open_log_writer(args.record) if args.record else None
+        log = open_log_writer(args.record, background=args.afap) if args.record else None
     except ValueError as err:
         raise InputError("--record", str(err)) from None
     bus = None if args.afap else open_bus(args.bus)

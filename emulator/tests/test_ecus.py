@@ -76,10 +76,14 @@ def test_unused_bits_are_ones():
 
 def test_noise_is_seeded_and_reproducible():
     message = load_database().get_message_by_name("CCVS1")
-    encoder = GroupEncoder(message, {"WheelBasedVehicleSpeed": SensorProfile(noise_sigma=0.5)})
-    first = [encoder.encode(STATE, rng) for rng in [np.random.default_rng(7)] for _ in range(5)]
-    second = [encoder.encode(STATE, rng) for rng in [np.random.default_rng(7)] for _ in range(5)]
-    assert first == second and len(set(first)) > 1
+
+    def frames(seed: int) -> list[bytes]:
+        # A fresh encoder per run, as each emulation builds its own: sensors keep state.
+        encoder = GroupEncoder(message, {"WheelBasedVehicleSpeed": SensorProfile(noise_sigma=0.5)})
+        rng = np.random.default_rng(seed)
+        return [encoder.encode(STATE, rng) for _ in range(5)]
+
+    assert frames(7) == frames(7) and len(set(frames(7))) > 1 and frames(7) != frames(8)
 
 
 def test_ec1_goes_out_by_bam_and_is_reassembled_with_the_reference_torque():

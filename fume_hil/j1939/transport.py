@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections import Counter
 from dataclasses import dataclass, field
 from enum import Enum, IntEnum
+from typing import NamedTuple
 
 from fume_hil.j1939.ids import GLOBAL_ADDRESS, PGN_TP_CM, PGN_TP_DT, frame_id, split_id
 
@@ -31,9 +32,9 @@ TP_PRIORITY = 7
 NO_CTS_LIMIT = 0xFF  # RTS byte 5: "no limit on packets per CTS"
 
 
-@dataclass(frozen=True)
-class TimedFrame:
-    """A frame to put on the bus ``delay_s`` after the first one of its group."""
+class TimedFrame(NamedTuple):
+    """A frame to put on the bus ``delay_s`` after the first one of its group (a tuple: these are
+    made for every frame an emulator sends)."""
 
     delay_s: float
     arbitration_id: int

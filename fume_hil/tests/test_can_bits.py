@@ -53,3 +53,16 @@ def test_fast_crc_and_stuffing_agree_with_the_bit_by_bit_definitions():
         bits = "".join(random.choice("0001111") for _ in range(random.randint(1, 160)))
         assert _crc15(bits) == _reference_crc15(bits)
         assert _stuff_bits(bits) == _reference_stuff_bits(bits)
+
+
+def test_the_byte_table_count_agrees_with_the_bit_string_definition():
+    import random
+
+    from fume_hil.can_bits import reference_frame_bits
+
+    for _ in range(5000):
+        arbitration_id = random.getrandbits(29)
+        data = bytes(random.choice((0x00, 0xFF, random.getrandbits(8))) for _ in range(random.randint(0, 8)))
+        assert extended_frame_bits.__wrapped__(arbitration_id, data) == reference_frame_bits(
+            arbitration_id, data
+        )
