@@ -55,6 +55,7 @@ class Driver:
         self.gains = gains or DriverGains()
         self.plant = plant
         self._integral = 0.0
+        self.target = cycle.speed_at(0.0)  # the trace's speed at the last command
         self.pedal = 0.0
         # A cycle that starts at rest starts with the foot on the brake: the idling converter creeps.
         self.brake = self.gains.standstill_brake if cycle.speed_at(0.0) < 0.05 else 0.0
@@ -66,7 +67,7 @@ class Driver:
         g, veh = self.gains, self.vehicle
         # The acceleration is read ahead, by the pedals' and the engine's lag; the speed is compared
         # with the trace now (aiming at the speed ahead would lead the trace by the preview time).
-        target = self.cycle.speed_at(t)
+        target = self.target = self.cycle.speed_at(t)
         trace_accel = self.cycle.speed_at(t + g.preview_s + 0.5) - self.cycle.speed_at(t + g.preview_s - 0.5)
         error = target - speed
         accel_cmd = trace_accel + g.kp * error + g.ki * self._integral

@@ -7,6 +7,7 @@ fast as possible it stamps frames with simulation time for a bus log.
 
 from __future__ import annotations
 
+import gc
 import heapq
 import math
 import queue
@@ -197,6 +198,12 @@ class Emulation:
         next_progress = 0.0
         network = self.network
 
+        # The loop makes a few short-lived tuples per frame and no reference cycles worth chasing:
+        # a collector pass every 700 allocations only costs time (and live, jitter).
+        gc.collect()
+        gc.freeze()
+        gc_threshold = gc.get_threshold()
+        gc.set_threshold(200_000, 50, 100)
         outbox.wall_start = time.perf_counter()
         outbox.queue(0.0, network.start(0.0, self.state))
         # Each tick's frames are built before its deadline, as an ECU fills its transmit buffer
@@ -230,16 +237,20 @@ class Emulation:
                     next_progress += end / 20
                 if step == steps:
                     break
-                speed_error = settings.cycle.speed_at(t) - self.state["speed_mps"]
-                speed_error_sq += speed_error * speed_error
+                speed_before = self.state["speed_mps"]
                 self._advance(t, dt)
+                speed_error = self.driver.target - speed_before
+                speed_error_sq += speed_error * speed_error
                 network.observe(t + dt, self.state)
-                outbox.queue(t + dt, network.tick(t + dt, self.state))
-                # Frames due inside this step (BAM packets, jittered groups) leave at their own time.
+                # Frames due inside this step (BAM packets, jittered groups) leave at their own time,
+                # then the next tick's, built now, ahead of their deadline.
                 outbox.send_due(t + dt - 1e-9)
+                outbox.queue(t + dt, network.tick(t + dt, self.state))
         except KeyboardInterrupt:
             pass
         finally:
+            gc.set_threshold(*gc_threshold)
+            gc.unfreeze()
             if inbox is not None:
                 inbox.close()
         return RunSummary(
@@ -263,7 +274,7 @@ class Emulation:
         self.plant.step(dt)
         fuel_before, distance_before = s["fuel_used_l"], s["distance_m"]
         s.update(zip(self.names, self.plant.read().tolist(), strict=True))
-        s.update(accel_pedal=pedal, brake_pedal=brake, grade=grade)
+        s["accel_pedal"], s["brake_pedal"], s["grade"] = pedal, brake, grade
         rpm = s["engine_speed_rpm"]
         if rpm > 0:
             s["engine_hours"] += dt / 3600.0
@@ -289,8 +300,12 @@ class _Outbox:
             if delay:
                 self._order += 1  # keeps frames of one instant in the order they were made
                 heapq.heappush(self._heap, (t + delay, self._order, arbitration_id, data))
-            else:
+            elif self.realtime:
                 self._now.append((t, arbitration_id, data))
+            else:
+                # Into a log nothing waits for a clock: undelayed frames go in as they are made,
+                # which is time order, since everything due earlier has been written already.
+                self.frames.emit(t, arbitration_id, data)
 
     def sleep_until(self, t: float) -> None:
         delay = self.wall_start + t - time.perf_counter()

@@ -130,6 +130,8 @@ class TruthSink:
         self.wall_clock = wall_clock  # live: draw on wall time, where the agent's frames are stamped
 
     def publish(self, t_sim: float, values: dict[str, float]) -> None:
+        if not (self.publisher.active or self.rerun.enabled):
+            return  # an --afap run into a log alone: nobody to tell
         for name, value in values.items():
             sample = self.publisher.publish(name, value, t_sim)
             self.rerun.scalar(f"truth/{name}", sample.t_wall if self.wall_clock else t_sim, value)

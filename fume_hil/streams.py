@@ -142,6 +142,11 @@ class StreamPublisher:
         self._file = AtomicTextFile(jsonl) if jsonl else None
         self.published = 0
 
+    @property
+    def active(self) -> bool:
+        """Whether samples go anywhere (a zenoh session or a file)."""
+        return self._session is not None or self._file is not None
+
     def publish(self, name: str, value: float, t_sim: float, **extra: Any) -> Sample:
         sample = Sample(name, float(value), t_sim, time.time(), self._seq[name], extra)
         self._seq[name] += 1
