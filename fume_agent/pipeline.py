@@ -221,6 +221,8 @@ class Pipeline:
         self.emit(Estimate("c2_n_per_mps", estimate.c2_n_per_mps, newest, ti))
         self.emit(Estimate("c3_n_per_mps2", estimate.c3_n_per_mps2, newest, ti))
         self.emit(Estimate("g_mps2", estimate.g_mps2, newest, ti))
+        # How much driving the mass has been learned from, for judging it (valid samples are 0.1 s).
+        self.emit(Estimate("valid_excitation_s", SPEED_PERIOD_S * self.accepted, newest, ti))
 
     def _tractive_force(self, t: float, speed: float, accel: float) -> float | None:
         """Force at the wheels that accelerates the vehicle's translating and wheel masses.
