@@ -27,7 +27,6 @@ from fume_agent.tvr import tvr_window_init, tvr_window_update
 
 G = 9.80665
 SPEED_PERIOD_S = 0.1  # CCVS1
-TVR_BATCH = 5  # speed samples per TVR solve: one solve per 0.5 s of speed instead of five
 MIN_SPEED_MPS = 3.0
 MIN_EXCITATION_MPS2 = 0.2  # tractive force per prior mass: below it F and rolling drag look alike
 GUARD_S = 0.5  # braking, shifting or a converter unlocked this close to a sample rules it out
@@ -49,6 +48,12 @@ class AgentConfig:
     # peaks after each shift is correlated with the tractive force and biases the mass high
     # (+3 % at α = 0.01 on the transient cycle, +0.6 % at 0.001); the extra noise only averages out.
     tvr_alpha: float = 0.001
+    # Speed samples per TVR solve. Live, every sample is solved at once (latency); over a recording,
+    # one solve per five samples (0.5 s) does a fifth of the work for the same accuracy.
+    speed_batch: int = 5
+    # Each window starts from the last one's solution, so a looser stop than the batch default
+    # costs nothing in accuracy and bounds the tail of the solve time (latency).
+    tvr_tol: float = 1e-6
 
 
 @dataclass(frozen=True)
@@ -140,7 +145,7 @@ class Pipeline:
         self._speed_t.append(t)
         self._speed_v.append(speed / 3.6)
         self._grade_input.append((t, speed / 3.6, True))
-        if len(self._speed_t) >= TVR_BATCH:
+        if len(self._speed_t) >= self.config.speed_batch:
             self._differentiate()
 
     # --- processing ---------------------------------------------------------------------------
@@ -159,6 +164,7 @@ class Pipeline:
             self._tvr,
             dt=SPEED_PERIOD_S,
             alpha=self.config.tvr_alpha,
+            tol=self.config.tvr_tol,
             solve_each_sample=False,
         )
         self._speed_t.clear()

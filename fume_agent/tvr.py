@@ -56,6 +56,7 @@ DEFAULT_EPS = 1e-2  # (m/s³)²
 # 7 % (RMS) worse than the exact minimiser's on 100,000 samples of 10 Hz speed; 3e-7 is within 4 %
 # in 23 iterations, 0.2 s (python -m tools.benchmarks.tvr_speed).
 DEFAULT_TOL = 3e-7
+ABSOLUTE_SCALE = 1.0  # in the unit of y (m/s for speed): the stopping rule's floor for signals near zero
 DEFAULT_WINDOW_S = 10.0
 DEFAULT_LAG_S = 1.5
 _MIN_SAMPLES = 5  # below this the second-order end formulas and D2 have nothing to act on
@@ -123,6 +124,7 @@ def tvr_diff(
     # LAPACK's banded Cholesky solver straight away: scipy's solveh_banded wrapper costs more
     # than the O(n) solve itself on the short windows of the streaming variant.
     (pbsv,) = get_lapack_funcs(("pbsv",), (y,))
+    floor_sq = y.size * ABSOLUTE_SCALE**2
     # Lower band storage of the pentadiagonal matrix: row 0 diagonal, row 1 first and row 2
     # second sub-diagonal.  The tails of rows 1-2 are padding and stay zero.
     ab = np.zeros((3, y.size))
@@ -143,7 +145,9 @@ def tvr_diff(
             raise np.linalg.LinAlgError(f"banded Cholesky failed (info={info})")
         step = s_new - s
         s = s_new
-        relative_change_sq = (step @ step) / max(s @ s, 1e-300)
+        # Relative to the signal, but never to less than ABSOLUTE_SCALE per sample: a truck at rest
+        # has s ≈ 0, where a purely relative rule could never be met.
+        relative_change_sq = (step @ step) / max(s @ s, floor_sq)
         if progress is not None:
             progress(k, relative_change_sq**0.5)
         if relative_change_sq <= tol * tol:

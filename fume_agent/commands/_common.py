@@ -32,10 +32,12 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
 class AgentRun:
     """Decoder → pipeline → sinks, with the zenoh session and files opened and closed in one place."""
 
-    def __init__(self, args: argparse.Namespace, run_name: str) -> None:
+    def __init__(self, args: argparse.Namespace, run_name: str, live: bool = False) -> None:
         config = installation(args.vehicle)
         overrides = {"driveline_efficiency": args.driveline_efficiency, "prior_mass_kg": args.prior_mass_kg}
         config = replace(config, **{key: value for key, value in overrides.items() if value is not None})
+        if live:
+            config = replace(config, speed_batch=1)
         if args.vehicle_id is None:
             args.vehicle_id = args.vehicle
         self.session = open_session_from_args(args)

@@ -31,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
         timer = threading.Timer(args.duration, stop.set)
         timer.daemon = True
         timer.start()
-    agent = AgentRun(args, run_name=f"live-{int(time.time())}")
+    agent = AgentRun(args, run_name=f"live-{int(time.time())}", live=True)
     try:
         agent.consume(live_frames(args.bus, stop))
     finally:
