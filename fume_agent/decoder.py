@@ -9,7 +9,7 @@ never raised.
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Collection
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -46,11 +46,14 @@ _split_id = lru_cache(maxsize=4096)(split_id)
 
 
 class J1939Decoder:
-    """``wanted`` names the groups to unpack (default: all); others are still length-checked and
-    counted, so a consumer that reads a few groups does not pay for decoding the rest."""
+    """``wanted`` names the groups to unpack (default: all), or maps each to the signals to unpack;
+    other groups are still length-checked and counted, so a consumer that reads a few signals does
+    not pay for decoding the rest."""
 
     def __init__(
-        self, database: cantools.database.Database | None = None, wanted: Collection[str] | None = None
+        self,
+        database: cantools.database.Database | None = None,
+        wanted: Collection[str] | Mapping[str, Collection[str]] | None = None,
     ) -> None:
         database = database or load_database()
         self._index: dict[int, _Layout] = {}
@@ -71,6 +74,7 @@ class J1939Decoder:
                     valid_max(signal.length),
                 )
                 for signal in message.signals
+                if not isinstance(wanted, Mapping) or signal.name in wanted.get(message.name, ())
             )
             self._index[pgn] = _Layout(message, signals, wanted is None or message.name in wanted)
         self.bam = BamReceiver()

@@ -257,7 +257,16 @@ class Pipeline:
             self._differentiate()
 
 
-WANTED_GROUPS = frozenset(("EEC1", "EEC3", "EC1", "ETC1", "EBC1", "VDC2", "CCVS1"))
+# The signals the handlers below read, so the decoder unpacks nothing else.
+WANTED_GROUPS: dict[str, tuple[str, ...]] = {
+    "EEC1": ("ActualEnginePctTorque", "ActualEnginePctTorqueFrac", "EngineSpeed"),
+    "EEC3": ("NominalFrictionPctTorque",),
+    "EC1": ("EngineReferenceTorque", "EngineMomentOfInertia"),
+    "ETC1": ("TransShiftInProcess", "TorqueConverterLockupEngaged"),
+    "EBC1": ("BrakePedalPosition", "EBSBrakeSwitch"),
+    "VDC2": ("LongitudinalAcceleration",),
+    "CCVS1": ("BrakeSwitch", "WheelBasedVehicleSpeed"),
+}
 _HANDLERS: dict[str, Callable[[Pipeline, float, dict[str, float | None]], None]] = {
     "EEC1": Pipeline._on_eec1,
     "EEC3": Pipeline._on_eec3,

@@ -69,3 +69,12 @@ def _pgn(message):
     from fume_hil.j1939 import split_id
 
     return split_id(message.frame_id).pgn
+
+
+def test_a_decoder_can_be_told_which_groups_and_signals_to_unpack():
+    decoder = J1939Decoder(wanted={"CCVS1": ("WheelBasedVehicleSpeed",)})
+    data = bytes([0xFF, 0x00, 0x32, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF])
+    decoded = decoder.feed(_frame(0x18FEF100, data))
+    assert decoded.values == {"WheelBasedVehicleSpeed": 50.0}
+    assert decoder.feed(_frame(0x0CF00400, bytes(8))) is None  # EEC1: not wanted, counted
+    assert decoder.report()["not_wanted"] == 1 and decoder.malformed() == 0
