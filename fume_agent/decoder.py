@@ -12,6 +12,7 @@ from collections import Counter
 from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import NamedTuple
 
 import can
 import cantools
@@ -24,8 +25,9 @@ from fume_hil.j1939.transport import BamReceiver
 NETWORK_MANAGEMENT = {PGN_ADDRESS_CLAIMED, PGN_REQUEST, 0xE800}
 
 
-@dataclass(frozen=True)
-class Decoded:
+class Decoded(NamedTuple):
+    """One decoded group (a tuple: one is made for every frame the agent reads)."""
+
     name: str
     pgn: int
     source: int

@@ -121,13 +121,13 @@ class Pipeline:
     def _on_etc1(self, t: float, v: dict[str, float | None]) -> None:
         # A state the transmission cannot report counts against using the sample.
         shifting = v["TransShiftInProcess"]
-        self.shifting.append(t, 1.0 if shifting is None else shifting)
+        self.shifting.append_change(t, 1.0 if shifting is None else shifting)
         lockup = v["TorqueConverterLockupEngaged"]
-        self.unlocked.append(t, 1.0 if lockup is None else 1.0 - lockup)
+        self.unlocked.append_change(t, 1.0 if lockup is None else 1.0 - lockup)
 
     def _on_ebc1(self, t: float, v: dict[str, float | None]) -> None:
         pedal, switch = v["BrakePedalPosition"], v["EBSBrakeSwitch"]
-        self.braking.append(t, 1.0 if (switch or 0) > 0 or (pedal or 0) > 1.0 else 0.0)
+        self.braking.append_change(t, 1.0 if (switch or 0) > 0 or (pedal or 0) > 1.0 else 0.0)
 
     def _on_vdc2(self, t: float, v: dict[str, float | None]) -> None:
         if v["LongitudinalAcceleration"] is not None:
@@ -136,7 +136,7 @@ class Pipeline:
 
     def _on_ccvs1(self, t: float, v: dict[str, float | None]) -> None:
         if v["BrakeSwitch"]:
-            self.braking.append(t, 1.0)
+            self.braking.append_change(t, 1.0)
         speed = v["WheelBasedVehicleSpeed"]
         if speed is None:
             return

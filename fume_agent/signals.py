@@ -47,6 +47,12 @@ class History:
             return None
         return math.fsum(self.values[i:j]) / (j - i)
 
+    def append_change(self, t: float, value: float) -> None:
+        """Append only when the value differs from the last: for flags read sample-and-hold, the
+        history of changes answers ``at`` and ``any_above`` exactly, at a fraction of the appends."""
+        if not self.values or value != self.values[-1]:
+            self.append(t, value)
+
     def any_above(self, t0: float, t1: float, threshold: float) -> bool:
         """Whether any sample in [t0, t1], or the one held at t0, exceeds ``threshold``."""
         i = max(bisect.bisect_left(self.times, t0) - 1, 0)
