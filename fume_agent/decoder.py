@@ -82,9 +82,6 @@ class J1939Decoder:
         self.bam = BamReceiver()
         self.counters: Counter[str] = Counter()
 
-    def names(self) -> list[str]:
-        return sorted(layout.message.name for layout in self._index.values())
-
     def feed(self, frame: can.Message) -> Decoded | None:
         """Decode one frame; returns ``None`` for frames that carry no application data (or are bad)."""
         counters = self.counters

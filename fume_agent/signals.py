@@ -30,10 +30,6 @@ class History:
             del self.times[:2048]
             del self.values[:2048]
 
-    @property
-    def newest_time(self) -> float:
-        return self.times[-1] if self.times else -math.inf
-
     def at(self, t: float) -> float | None:
         """The latest value at or before ``t`` (sample-and-hold), or None if there is none."""
         i = bisect.bisect_right(self.times, t)

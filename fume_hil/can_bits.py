@@ -135,7 +135,3 @@ def extended_frame_bits(arbitration_id: int, data: bytes) -> int:
     inserted += extra
     inserted += _STUFF_8[state][crc & 0xFF][1]
     return 54 + 8 * len(data) + inserted + TRAILER_BITS
-
-
-def frames_per_second_at_load(bitrate: int, load: float, bits_per_frame: float) -> float:
-    return bitrate * load / bits_per_frame

@@ -18,7 +18,7 @@ import math
 import threading
 import time
 from collections import defaultdict
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -201,10 +201,6 @@ class StreamCollector:
     def samples(self, kind: str, name: str) -> list[Sample]:
         with self._lock:
             return list(self._samples[(kind, name)])
-
-    def names(self) -> Iterator[tuple[str, str]]:
-        with self._lock:
-            return iter(list(self._samples))
 
     def close(self) -> None:
         self._subscriber.undeclare()

@@ -43,11 +43,6 @@ def register(transport: Transport) -> None:
     _TRANSPORTS[transport.name] = transport
 
 
-def transports() -> dict[str, Transport]:
-    _load_builtin_transports()
-    return dict(_TRANSPORTS)
-
-
 def _load_builtin_transports() -> None:
     # Imported lazily so that the registry is filled before first use without import cycles.
     from fume_hil.bus import socketcan, udp_multicast, virtual  # noqa: F401
