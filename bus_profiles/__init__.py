@@ -51,10 +51,6 @@ class MessageProfile:
     jitter_s: float = 0.0  # each frame leaves up to this much after its deadline
     not_available: tuple[str, ...] = ()  # signals this truck's ECU does not have: sent as all ones
 
-    @property
-    def on_request(self) -> bool:
-        return self.period_s == 0
-
 
 @dataclass(frozen=True)
 class SensorProfile:

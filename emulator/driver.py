@@ -3,10 +3,10 @@
 The driver knows the nominal vehicle (mass, resistance, driveline) and sees the road ahead, as a
 professional test driver would; what it cannot do is react instantly, so the pedals are rate limited.
 
-Given a view of the plant (its parameters and latest outputs, the emulation's state dict), the driver
-also feels what an experienced driver of that truck feels: how hard the engine is to spin up in the
-current gear, how much of the pedal the engine's own friction takes, and how much the open torque
-converter multiplies. Without it the pedal is simply the required force over the maximum wheel force.
+Through its view of the plant (its parameters and latest outputs, the emulation's state dict), the
+driver also feels what an experienced driver of that truck feels: how hard the engine is to spin up in
+the current gear, how much of the pedal the engine's own friction takes, and how much the open torque
+converter multiplies.
 """
 
 from __future__ import annotations
@@ -47,8 +47,8 @@ class Driver:
         self,
         cycle: DriveCycle,
         vehicle: NominalVehicle,
+        plant: Mapping[str, float],
         gains: DriverGains | None = None,
-        plant: Mapping[str, float] | None = None,
     ) -> None:
         self.cycle = cycle
         self.vehicle = vehicle
@@ -60,9 +60,7 @@ class Driver:
         # A cycle that starts at rest starts with the foot on the brake: the idling converter creeps.
         self.brake = self.gains.standstill_brake if cycle.speed_at(0.0) < 0.05 else 0.0
 
-    def command(
-        self, t: float, dt: float, speed: float, grade: float, max_wheel_force_n: float
-    ) -> tuple[float, float]:
+    def command(self, t: float, dt: float, speed: float, grade: float) -> tuple[float, float]:
         """Pedal and brake (each 0..1) for the next step, given the current speed and the road."""
         g, veh = self.gains, self.vehicle
         # The acceleration is read ahead, by the pedals' and the engine's lag; the speed is compared
@@ -80,7 +78,7 @@ class Driver:
             pedal_goal, brake_goal = 0.0, self._standstill_brake()
             self._integral = 0.0
         elif force >= 0:
-            pedal_goal = self._pedal_for(force, max_wheel_force_n)
+            pedal_goal = self._pedal_for(force)
             brake_goal = 0.0
         else:
             # Small decelerations come from engine drag alone; the brakes only take the rest. Off the
@@ -92,7 +90,7 @@ class Driver:
         # Conditional integration: no wind-up while the vehicle can't follow (pedal or brake saturated,
         # or the transmission cuts the torque for a shift); the clamp bounds what a long miss stores.
         saturated = pedal_goal > 1.0 or brake_goal > 1.0
-        shifting = self.plant is not None and self.plant["shift_in_progress"] > 0
+        shifting = self.plant["shift_in_progress"] > 0
         if not (stopped or saturated or shifting):
             limit = g.integral_limit_mps2 / g.ki
             self._integral = max(-limit, min(limit, self._integral + error * dt))
@@ -107,17 +105,13 @@ class Driver:
         in a deep first gear (overall ratio ~70) its inertia outweighs the truck several times over.
         """
         p = self.plant
-        if p is None:
-            return self.vehicle.mass_kg
         r = p["wheel_radius_m"]
         k = p["gear_ratio"] * p["final_drive"] / r
         return self.vehicle.mass_kg + p["wheel_inertia_kgm2"] / (r * r) + p["engine_inertia_kgm2"] * k * k
 
-    def _pedal_for(self, force: float, max_wheel_force_n: float) -> float:
+    def _pedal_for(self, force: float) -> float:
         """Pedal that gives `force` at the wheels; may exceed 1 (the engine can't)."""
         p = self.plant
-        if p is None:
-            return force / max(max_wheel_force_n, 1.0)
         # The pedal scales the indicated torque (full load plus friction at this speed); the friction
         # comes off before anything reaches the converter, which multiplies while it slips.
         ref = p["ref_torque_nm"] / 100.0
@@ -128,7 +122,6 @@ class Driver:
     def _torque_ratio(self) -> float:
         """Converter torque ratio at the current speed ratio (1 locked or coupled)."""
         p = self.plant
-        assert p is not None
         n_pump, n_turbine = p["engine_speed_rpm"], p["turbine_speed_rpm"]
         if p["lockup_engaged"] or n_pump <= 0 or n_turbine >= n_pump:
             return 1.0
@@ -137,7 +130,7 @@ class Driver:
 
     def _creep_force(self) -> float:
         """Wheel force the idling engine pushes through the open converter with the throttle up, N."""
-        if self.plant is None or self.pedal > 0:
+        if self.pedal > 0:
             return 0.0
         return max(self.plant["wheel_force_n"], 0.0)
 

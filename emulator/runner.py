@@ -54,7 +54,7 @@ class RunSettings:
 
     @property
     def mass_kg(self) -> float:
-        return self.vehicle.curb_mass_kg + self.payload_kg
+        return self.vehicle.curb_mass_kg + self.payload_kg  # as VehicleProfile.parameters_for sets it
 
     @property
     def end_s(self) -> float:
@@ -114,10 +114,11 @@ class RunSummary:
                 f"received by transport: PGN {message.pgn:#06x} from {message.source:#04x}, "
                 f"{len(message.data)} bytes: {message.data.hex()}"
             )
-        if self.lateness_ms.size:
-            p50, p99 = np.percentile(self.lateness_ms, [50, 99])
+        figures = self.figures(bitrate)
+        if "lateness_p99_ms" in figures:
             lines.append(
-                f"frame send lateness p50 {p50:.3f} ms, p99 {p99:.3f} ms, max {self.lateness_ms.max():.3f} ms"
+                f"frame send lateness p50 {figures['lateness_p50_ms']:.3f} ms, "
+                f"p99 {figures['lateness_p99_ms']:.3f} ms, max {figures['lateness_max_ms']:.3f} ms"
             )
         return "\n".join(lines)
 
@@ -126,11 +127,8 @@ class Emulation:
     def __init__(self, settings: RunSettings, plant: Plant) -> None:
         self.settings = settings
         self.plant = plant
-        vehicle = settings.vehicle
-        params = dict(vehicle.plant_parameters)
-        params["mass_kg"] = settings.mass_kg
+        params = settings.vehicle.parameters_for(settings.payload_kg)
         params["initial_speed_mps"] = settings.cycle.speed_at(0.0)
-        self.parameters = params
         # The profile describes the vehicle to the driver and the ECUs; the plant takes what it knows.
         plant.initialize({name: value for name, value in params.items() if name in plant.parameter_names})
         self.names = plant.output_names
@@ -171,11 +169,6 @@ class Emulation:
             "fuel_rate_lph": s["fuel_rate_lph"],
             "gear": s["gear"],
         }
-
-    def _max_wheel_force(self) -> float:
-        s = self.state
-        torque = s["max_available_pct"] / 100.0 * s["ref_torque_nm"]
-        return torque * s["gear_ratio"] * s["final_drive"] * s["driveline_efficiency"] / s["wheel_radius_m"]
 
     def run(
         self,
@@ -269,7 +262,7 @@ class Emulation:
     def _advance(self, t: float, dt: float) -> None:
         s = self.state
         grade = self.settings.cycle.grade_at_distance(s["distance_m"])
-        pedal, brake = self.driver.command(t, dt, s["speed_mps"], grade, self._max_wheel_force())
+        pedal, brake = self.driver.command(t, dt, s["speed_mps"], grade)
         self.plant.set_inputs(pedal, brake, grade)
         self.plant.step(dt)
         fuel_before, distance_before = s["fuel_used_l"], s["distance_m"]

@@ -20,7 +20,6 @@ from numpy.typing import ArrayLike
 
 G = 9.80665
 SCALE = np.array([1e-4, 1.0, 0.1, 0.01, 1.0])
-PARAMETERS = ("inv_mass", "c1_per_mass", "c2_per_mass", "c3_per_mass", "g")
 DEFAULT_FORGETTING = 0.9995  # per accepted sample; at 10 Hz a memory of ~200 s of valid driving
 MEASUREMENT_VAR = 0.01  # (0.1 m/s²)²: the acceleration residual the covariance is scaled to
 MAX_COVARIANCE_TRACE = 1.0  # a few times the prior: forgetting must not wind P up where data are silent

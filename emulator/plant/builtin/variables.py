@@ -162,7 +162,6 @@ VARIABLES: tuple[Variable, ...] = (
 
 assert len({v.name for v in VARIABLES}) == len(VARIABLES), "FMI variable names must be unique"
 
-INPUT_NAMES = tuple(v.name for v in VARIABLES if v.causality == "input")
 PARAMETER_NAMES = tuple(v.name for v in VARIABLES if v.causality == "parameter")
 OUTPUT_NAMES = tuple(v.name for v in VARIABLES if v.causality == "output")
 BY_NAME = {v.name: v for v in VARIABLES}
