@@ -21,7 +21,20 @@ import numpy as np
 
 from fume_agent.decoder import Decoded
 from fume_agent.estimators.grade import SMOOTHING_LAG_S, grade_filter_init, grade_filter_update
-from fume_agent.estimators.mass import physical, regressor, rls_init, rls_update
+from fume_agent.estimators.mass import (
+    JOINT_GRADE_DRIFT,
+    PhysicalEstimate,
+    parameter_prior,
+    physical,
+    regressor,
+)
+from fume_agent.estimators.offset import (
+    MOUNTING_SIGMA_MPS2,
+    InclinometerOffset,
+    inclinometer_update,
+    offset_from_rolling_resistance,
+)
+from fume_agent.estimators.payload import FILTER_KINDS, FilterKind, PayloadAwareFilter
 from fume_agent.signals import FrictionCurve, History
 from fume_agent.tvr import tvr_window_init, tvr_window_update
 
@@ -35,6 +48,14 @@ MAX_ACCEL_DISAGREEMENT = 0.15  # m/s²: TVR dv/dt against accelerometer less gra
 # In the lowest gears the engine's inertia, seen through the ratio, outweighs the truck several
 # times over; correcting for it would then amplify every error in dv/dt, so those samples teach nothing.
 MAX_ENGINE_INERTIA_SHARE = 0.3
+STANDSTILL_MPS = 0.3
+# Without a VDC2 accelerometer in this long after the first speed sample, grade is estimated jointly
+# with mass.
+ACCELEROMETER_WAIT_S = 2.0
+# An identified g whose 95 % interval lies outside this band means the accelerometer does not
+# measure along the direction of travel (mounted pitched, sideways or backwards).
+PLAUSIBLE_G = (0.9 * G, 1.1 * G)
+INCLINOMETER_MIN_S = 10.0  # of pitch comparisons before the inclinometer's offset is used
 
 
 @dataclass(frozen=True)
@@ -44,6 +65,10 @@ class AgentConfig:
         0.0  # J_w / r²: the force balance sees it as mass; reported mass excludes it
     )
     prior_mass_kg: float = 10_000.0
+    # The tyres' rolling-resistance coefficient from their specification, and how well it is known:
+    # the reference that separates an accelerometer's mounting offset from rolling drag.
+    tyre_crr: float = 0.008
+    tyre_crr_sigma: float = 0.002
     # Lighter regularisation than TVR's RMS-optimal default: a derivative that rounds off the
     # peaks after each shift is correlated with the tractive force and biases the mass high
     # (+3 % at α = 0.01 on the transient cycle, +0.6 % at 0.001); the extra noise only averages out.
@@ -54,6 +79,14 @@ class AgentConfig:
     # Each window starts from the last one's solution, so a looser stop than the batch default
     # costs nothing in accuracy and bounds the tail of the solve time (latency).
     tvr_tol: float = 1e-6
+    # The filter whose estimates are published as mass_kg, c1_n, ...; the other's mass goes out
+    # as mass_kg/<kind> for comparison. Without an accelerometer only the Kalman filter can follow
+    # the grade, so it is used whatever this says.
+    mass_filter: FilterKind = "kalman"
+    # A stop this long may have been for loading or unloading (see estimators/payload.py).
+    payload_stop_s: float = 60.0
+    # False: estimate grade jointly with mass even where VDC2 is on the bus (for comparison).
+    use_accelerometer: bool = True
 
 
 @dataclass(frozen=True)
@@ -78,7 +111,10 @@ class Pipeline:
         self.unlocked = History()
         self.braking = History()
         self.grade = History()
+        self.grade_sigma = History()
         self.specific_force = History()
+        self.pitch_deg = History()
+        self._inclinometer = InclinometerOffset()
         self.reference_torque_nm: float | None = None
         self.engine_inertia_kgm2 = 0.0
         self._speed_t: list[float] = []
@@ -86,7 +122,9 @@ class Pipeline:
         self._tvr = tvr_window_init()
         self._grade_input: list[tuple[float, float, bool]] = []  # (t, value, is_speed), in arrival order
         self._grade_filter = grade_filter_init()
-        self._rls = rls_init(prior_mass_kg=self.config.prior_mass_kg + self.config.wheel_rotating_mass_kg)
+        self._filters: dict[FilterKind, PayloadAwareFilter] = {}
+        self.joint_grade: bool | None = None  # decided once the first speed samples are in
+        self._stopped_since: float | None = None
         self.newest_frame_time = -math.inf
         self.samples = 0
         self.accepted = 0
@@ -130,9 +168,14 @@ class Pipeline:
         self.braking.append_change(t, 1.0 if (switch or 0) > 0 or (pedal or 0) > 1.0 else 0.0)
 
     def _on_vdc2(self, t: float, v: dict[str, float | None]) -> None:
-        if v["LongitudinalAcceleration"] is not None:
+        if v["LongitudinalAcceleration"] is not None and self.config.use_accelerometer:
             self._grade_input.append((t, v["LongitudinalAcceleration"], False))
             self.specific_force.append(t, v["LongitudinalAcceleration"])
+
+    def _on_ssi(self, t: float, v: dict[str, float | None]) -> None:
+        # A figure of merit other than 0 (fully functional) means the pitch is not to be trusted.
+        if v["PitchAngle"] is not None and v["PitchAngleFigureOfMerit"] == 0:
+            self.pitch_deg.append(t, v["PitchAngle"])
 
     def _on_ccvs1(self, t: float, v: dict[str, float | None]) -> None:
         if v["BrakeSwitch"]:
@@ -145,19 +188,55 @@ class Pipeline:
         self._speed_t.append(t)
         self._speed_v.append(speed / 3.6)
         self._grade_input.append((t, speed / 3.6, True))
+        self._watch_stops(t, speed / 3.6)
         if len(self._speed_t) >= self.config.speed_batch:
             self._differentiate()
 
     # --- processing ---------------------------------------------------------------------------
 
+    def _watch_stops(self, t: float, speed: float) -> None:
+        if speed < STANDSTILL_MPS:
+            if self._stopped_since is None:
+                self._stopped_since = t
+            return
+        if self._stopped_since is not None and t - self._stopped_since >= self.config.payload_stop_s:
+            for mass_filter in self._filters.values():
+                mass_filter.parked()
+        self._stopped_since = None
+
+    def _decide_grade_source(self) -> bool:
+        """Accelerometer grade when VDC2 has been heard; else grade jointly with mass. False while
+        it is too early to tell."""
+        if self.joint_grade is not None:
+            return True
+        if self._speed_t[-1] - self._speed_t[0] < ACCELEROMETER_WAIT_S:
+            return False
+        self.joint_grade = not (self.config.use_accelerometer and self.specific_force.times)
+        prior = parameter_prior(
+            prior_mass_kg=self.config.prior_mass_kg + self.config.wheel_rotating_mass_kg,
+            joint_grade=self.joint_grade,
+            offset_sigma_mps2=0.0 if self.joint_grade else MOUNTING_SIGMA_MPS2,
+        )
+        for kind in FILTER_KINDS:
+            mass_filter = PayloadAwareFilter(kind, prior)
+            if self.joint_grade:
+                mass_filter.drift = JOINT_GRADE_DRIFT
+            self._filters[kind] = mass_filter
+        return True
+
     def _differentiate(self) -> None:
-        if self._grade_input:
+        if not self._decide_grade_source():
+            return  # the speed samples wait in their batch
+        if self._grade_input and not self.joint_grade:
             t_in, value, is_speed = zip(*self._grade_input, strict=True)
-            t_out, grade, self._grade_filter = grade_filter_update(t_in, value, is_speed, self._grade_filter)
-            self._grade_input.clear()
-            for ti, gi in zip(t_out.tolist(), grade.tolist(), strict=True):
+            t_out, grade, sigma, self._grade_filter = grade_filter_update(
+                t_in, value, is_speed, self._grade_filter
+            )
+            for ti, gi, si in zip(t_out.tolist(), grade.tolist(), sigma.tolist(), strict=True):
                 if math.isfinite(gi):
                     self.grade.append(ti, gi)
+                    self.grade_sigma.append(ti, si)
+        self._grade_input.clear()
         t_out, a_out, s_out, self._tvr = tvr_window_update(
             np.asarray(self._speed_t),
             np.asarray(self._speed_v),
@@ -176,11 +255,17 @@ class Pipeline:
     def _sample(
         self, t: float, accel: float, speed: float
     ) -> tuple[float, float, float, float, float, bool] | None:
-        """One regression row for instant t, or None where the grade or the derivative is missing."""
-        grade = self.grade.at(t + SMOOTHING_LAG_S)
+        """One regression row for instant t, or None where the grade or the derivative is missing.
+        With a joint grade the row's grade is NaN: the mass filter estimates it."""
+        grade = math.nan if self.joint_grade else self.grade.at(t + SMOOTHING_LAG_S)
         if grade is None or not (math.isfinite(accel) and math.isfinite(speed)):
             return None
         force = self._tractive_force(t, speed, accel)
+        if force is not None and not self.joint_grade:
+            # Gravity pulls on the vehicle's mass, not on the wheels' rotating mass the filter's
+            # 1/m includes: m·g·sin α = (m + m_rot)·g·sin α − m_rot·g·sin α, the last part added
+            # here so the filter's g·sin α term may act on its whole 1/m.
+            force += self.config.wheel_rotating_mass_kg * G * math.sin(math.atan(grade))
         valid = (
             force is not None
             and self._engine_inertia_share(t, speed) <= MAX_ENGINE_INERTIA_SHARE
@@ -191,6 +276,12 @@ class Pipeline:
             and not self.unlocked.any_above(t - SETTLE_S, t + GUARD_S, 0.5)
             and self._derivative_agrees(t, accel, grade)
         )
+        if not self.joint_grade:
+            pitch = self.pitch_deg.mean(t - 0.05, t + 0.05)
+            if pitch is not None:
+                self._inclinometer = inclinometer_update(
+                    self._inclinometer, t, G * math.sin(math.atan(grade)), pitch
+                )
         return t, accel, speed, grade, math.nan if force is None else force, valid
 
     def _engine_inertia_share(self, t: float, speed: float) -> float:
@@ -208,27 +299,88 @@ class Pipeline:
             return True
         return abs(measured - G * math.sin(math.atan(grade)) - accel) <= MAX_ACCEL_DISAGREEMENT
 
+    @property
+    def primary_filter(self) -> FilterKind:
+        return "kalman" if self.joint_grade else self.config.mass_filter
+
     def _estimate(self, rows: list[tuple[float, float, float, float, float, bool]]) -> None:
         t, accel, speed, grade, force, valid = (np.array(column) for column in zip(*rows, strict=True))
-        phi = regressor(np.nan_to_num(force), speed, np.sin(np.arctan(grade)))
-        _, self._rls = rls_update(phi, accel, valid.astype(bool), self._rls)
+        phi = regressor(np.nan_to_num(force), speed, None if self.joint_grade else np.sin(np.arctan(grade)))
+        tracks = {kind: f.update(phi, accel, valid.astype(bool)) for kind, f in self._filters.items()}
         self.samples += len(t)
         self.accepted += int(valid.sum())
-        estimate = physical(self._rls, self.config.wheel_rotating_mass_kg)
+        estimate = physical(self._filters[self.primary_filter].state, self.config.wheel_rotating_mass_kg)
+        offset, offset_sigma = (0.0, 0.0) if self.joint_grade else self._accelerometer_offset(estimate)
+        if self.joint_grade:
+            grade, grade_sigma = self._joint_grade(tracks[self.primary_filter][:, 4], estimate)
+        else:
+            # The grade filter's grade, less the mounting offset it could not tell from road.
+            grade = np.tan(np.arcsin(np.clip(np.sin(np.arctan(grade)) - offset / G, -0.95, 0.95)))
+            filter_sigma = [self.grade_sigma.at(ti + SMOOTHING_LAG_S) or math.nan for ti in t.tolist()]
+            grade_sigma = np.hypot(np.array(filter_sigma), offset_sigma / G)
         newest = self.newest_frame_time
-        for i in range(len(t)):
-            ti = float(t[i])
-            self.emit(Estimate("accel_mps2", float(accel[i]), newest, ti))
-            self.emit(Estimate("speed_mps", float(speed[i]), newest, ti))
-            self.emit(Estimate("grade", float(grade[i]), newest, ti))
-        ti = float(t[-1])
-        self.emit(Estimate("mass_kg", estimate.mass_kg, newest, ti, estimate.mass_ci95))
-        self.emit(Estimate("c1_n", estimate.c1_n, newest, ti))
-        self.emit(Estimate("c2_n_per_mps", estimate.c2_n_per_mps, newest, ti))
-        self.emit(Estimate("c3_n_per_mps2", estimate.c3_n_per_mps2, newest, ti))
-        self.emit(Estimate("g_mps2", estimate.g_mps2, newest, ti))
+        for ti, ai, vi, gi, si in zip(
+            t.tolist(), accel.tolist(), speed.tolist(), grade.tolist(), grade_sigma.tolist(), strict=True
+        ):
+            self.emit(Estimate("accel_mps2", ai, newest, ti))
+            self.emit(Estimate("speed_mps", vi, newest, ti))
+            self.emit(Estimate("grade", gi, newest, ti, (gi - 1.96 * si, gi + 1.96 * si)))
+        self._emit_parameters(float(t[-1]), estimate, offset, offset_sigma)
+
+    def _joint_grade(self, w: np.ndarray, estimate: PhysicalEstimate) -> tuple[np.ndarray, np.ndarray]:
+        """Grade and its deviation from the joint filter's g·sin α track.
+
+        w = g·sin α · m/(m + m_rot): gravity acts on the vehicle's mass only (see _sample)."""
+        rotating = self.config.wheel_rotating_mass_kg
+        share = 1.0 - rotating / (estimate.mass_kg + rotating)
+        grade = np.tan(np.arcsin(np.clip(w / (G * share), -0.95, 0.95)))
+        return grade, np.full(grade.shape, estimate.g_half_width / 1.96 / G)
+
+    def _accelerometer_offset(self, estimate: PhysicalEstimate) -> tuple[float, float]:
+        """The mounting offset (m/s²) and its deviation: from the inclinometer where there is one,
+        else from the identified C1/m against the tyres' rolling resistance."""
+        if self._inclinometer.weight >= INCLINOMETER_MIN_S:
+            # The comparison is only as good as the filter's grade, ~0.01 m/s² over a few seconds.
+            return self._inclinometer.offset_mps2, 0.01 / math.sqrt(self._inclinometer.weight / 5.0)
+        inertial = estimate.mass_kg + self.config.wheel_rotating_mass_kg
+        return offset_from_rolling_resistance(
+            estimate.c1_n / inertial,
+            (estimate.c1_half_width / 1.96 / inertial) ** 2,
+            self.config.tyre_crr,
+            self.config.tyre_crr_sigma,
+        )
+
+    def _emit_parameters(
+        self, t: float, estimate: PhysicalEstimate, offset: float, offset_sigma: float
+    ) -> None:
+        newest = self.newest_frame_time
+        primary = self.primary_filter
+        rotating = self.config.wheel_rotating_mass_kg
+        self.emit(Estimate("mass_kg", estimate.mass_kg, newest, t, estimate.mass_ci95))
+        # The filter's C1/m is C_rr·g less the offset: put the offset back into rolling drag.
+        c1 = estimate.c1_n + offset * (estimate.mass_kg + rotating)
+        for name, value, half in (
+            ("c1_n", c1, estimate.c1_half_width),
+            ("c2_n_per_mps", estimate.c2_n_per_mps, estimate.c2_half_width),
+            ("c3_n_per_mps2", estimate.c3_n_per_mps2, estimate.c3_half_width),
+        ):
+            self.emit(Estimate(name, value, newest, t, (value - half, value + half)))
+        if not self.joint_grade:
+            g, half = estimate.g_mps2, estimate.g_half_width
+            self.emit(Estimate("g_mps2", g, newest, t, (g - half, g + half)))
+            plausible = PLAUSIBLE_G[0] <= g + half and g - half <= PLAUSIBLE_G[1]
+            self.emit(Estimate("accelerometer_misoriented", 0.0 if plausible else 1.0, newest, t))
+            half = 1.96 * offset_sigma
+            self.emit(
+                Estimate("accelerometer_offset_mps2", offset, newest, t, (offset - half, offset + half))
+            )
+        for kind, mass_filter in self._filters.items():
+            if kind != primary:
+                other = physical(mass_filter.state, rotating)
+                self.emit(Estimate(f"mass_kg/{kind}", other.mass_kg, newest, t, other.mass_ci95))
+        self.emit(Estimate("payload_changes", float(self._filters[primary].changes), newest, t))
         # How much driving the mass has been learned from, for judging it (valid samples are 0.1 s).
-        self.emit(Estimate("valid_excitation_s", SPEED_PERIOD_S * self.accepted, newest, ti))
+        self.emit(Estimate("valid_excitation_s", SPEED_PERIOD_S * self.accepted, newest, t))
 
     def _tractive_force(self, t: float, speed: float, accel: float) -> float | None:
         """Force at the wheels that accelerates the vehicle's translating and wheel masses.
@@ -266,6 +418,7 @@ WANTED_GROUPS: dict[str, tuple[str, ...]] = {
     "EBC1": ("BrakePedalPosition", "EBSBrakeSwitch"),
     "VDC2": ("LongitudinalAcceleration",),
     "CCVS1": ("BrakeSwitch", "WheelBasedVehicleSpeed"),
+    "SSI": ("PitchAngle", "PitchAngleFigureOfMerit"),
 }
 _HANDLERS: dict[str, Callable[[Pipeline, float, dict[str, float | None]], None]] = {
     "EEC1": Pipeline._on_eec1,
@@ -275,4 +428,5 @@ _HANDLERS: dict[str, Callable[[Pipeline, float, dict[str, float | None]], None]]
     "EBC1": Pipeline._on_ebc1,
     "VDC2": Pipeline._on_vdc2,
     "CCVS1": Pipeline._on_ccvs1,
+    "SSI": Pipeline._on_ssi,
 }

@@ -24,6 +24,14 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--estimates", type=Path, help="write estimates to a JSON Lines file")
     parser.add_argument("--driveline-efficiency", type=float, help="override the installation's value")
     parser.add_argument("--prior-mass-kg", type=float, help="override the installation's value")
+    parser.add_argument(
+        "--mass-filter", choices=("kalman", "rls"), help="publish this filter's estimates (default kalman)"
+    )
+    parser.add_argument(
+        "--no-accelerometer",
+        action="store_true",
+        help="ignore VDC2 and estimate grade jointly with mass (automatic when no VDC2 is heard)",
+    )
     parser.add_argument("--quiet", action="store_true")
     add_zenoh_arguments(parser)
     add_rerun_arguments(parser)
@@ -34,7 +42,12 @@ class AgentRun:
 
     def __init__(self, args: argparse.Namespace, run_name: str, live: bool = False) -> None:
         config = installation(args.vehicle)
-        overrides = {"driveline_efficiency": args.driveline_efficiency, "prior_mass_kg": args.prior_mass_kg}
+        overrides = {
+            "driveline_efficiency": args.driveline_efficiency,
+            "prior_mass_kg": args.prior_mass_kg,
+            "mass_filter": args.mass_filter,
+            "use_accelerometer": False if args.no_accelerometer else None,
+        }
         config = replace(config, **{key: value for key, value in overrides.items() if value is not None})
         if live:
             config = replace(config, speed_batch=1)
@@ -78,7 +91,14 @@ class AgentRun:
         if "mass_kg" in latest:
             mass = latest["mass_kg"]
             low, high = mass.ci95 or (float("nan"), float("nan"))
-            lines.append(
-                f"mass {mass.value:.0f} kg (95 % {low:.0f}..{high:.0f}), g {latest['g_mps2'].value:.2f} m/s²"
+            pipeline = self.pipeline
+            grade_source = (
+                "estimated with mass (no accelerometer)" if pipeline.joint_grade else "accelerometer"
             )
+            line = f"mass {mass.value:.0f} kg (95 % {low:.0f}..{high:.0f}) by {pipeline.primary_filter}"
+            if "g_mps2" in latest:
+                line += f", g {latest['g_mps2'].value:.2f} m/s²"
+                if latest["accelerometer_misoriented"].value:
+                    line += " (accelerometer mis-oriented?)"
+            lines.append(f"{line}; grade from {grade_source}")
         return "\n".join(lines)

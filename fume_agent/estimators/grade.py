@@ -39,12 +39,12 @@ def grade_filter_init() -> GradeFilterState:
 
 def grade_filter_update(
     t: ArrayLike, value: ArrayLike, is_speed: ArrayLike, state: GradeFilterState
-) -> tuple[np.ndarray, np.ndarray, GradeFilterState]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, GradeFilterState]:
     """Run time-ordered samples, each an accelerometer reading (m/s²) or a speed (m/s).
 
     Accelerometer samples propagate the state to their time; speed samples correct it. Returns
-    the sample times and the grade (rise over run) after each sample, and the new state.
-    Samples older than the state are skipped.
+    the sample times, the grade (rise over run) after each sample with its standard deviation, and
+    the new state. Samples older than the state are skipped.
     """
     times = np.atleast_1d(np.asarray(t, float))
     values = np.atleast_1d(np.asarray(value, float))
@@ -54,6 +54,7 @@ def grade_filter_update(
     t_state, started = state.t, state.started
     last_accel = 0.0
     out = np.full(times.size, np.nan)
+    out_sigma = np.full(times.size, np.nan)
     q_accel, q_grade, r_speed = ACCEL_NOISE**2, GRADE_RATE**2, SPEED_NOISE**2
     for i in range(times.size):
         ti, vi = times[i], values[i]
@@ -79,9 +80,11 @@ def grade_filter_update(
                 dt = ti - t_state
                 x0, p00, p01, p11 = _predict(x0, x1, p00, p01, p11, vi, dt, q_accel, q_grade)
                 t_state = ti
-        out[i] = math.tan(math.asin(max(-0.95, min(0.95, x1 / G)))) if started else math.nan
+        if started:
+            out[i] = math.tan(math.asin(max(-0.95, min(0.95, x1 / G))))
+            out_sigma[i] = math.sqrt(p11) / G
     new_state = GradeFilterState(np.array([x0, x1]), np.array([[p00, p01], [p01, p11]]), t_state, started)
-    return times, out, new_state
+    return times, out, out_sigma, new_state
 
 
 def _predict(

@@ -1,4 +1,4 @@
-"""Mass and road-load estimation by recursive least squares with forgetting.
+"""Mass and road-load estimation: the paper's recursive least squares, and a Kalman filter beside it.
 
 The acceleration balance a = F/m − (C1 + C2·v + C3·v²)/m − g·sin(α) is linear in
 θ = [1/m, C1/m, C2/m, C3/m, g] with regressor φ = [F, −1, −v, −v², −sin α]. This is the paper's
@@ -6,89 +6,165 @@ The acceleration balance a = F/m − (C1 + C2·v + C3·v²)/m − g·sin(α) is 
 ~1 kN of tyre drag would be absorbed into the other terms and bias the mass. The identified g should
 come out near 9.81 m/s²; far from it, the accelerometer is mounted wrongly.
 
+Without an accelerometer there is no grade to put in φ. The last parameter then becomes
+w = g·sin(α) itself, with regressor −1 and a random walk fast enough to follow the road
+(:data:`JOINT_GRADE_DRIFT`): grade and mass are estimated jointly, mass from the force transients
+the slowly changing grade cannot explain.
+
+Two filters share one measurement update and differ in how they forget:
+
+- :func:`rls_update`, the baseline: one exponential forgetting factor for all parameters, applied
+  per accepted sample;
+- :func:`kalman_update`: each parameter its own random walk per sample (multiple forgetting), so
+  mass keeps a long memory while a joint grade can wander.
+
 Regressors are scaled to order one (F in 10 kN, v in 10 m/s) so that one forgetting factor and one
-initial covariance suit all parameters.
+initial covariance suit all parameters. Every filter keeps the log-likelihood of its a-priori errors,
+so two filters run on the same samples can be compared (the payload-change test in the pipeline).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 G = 9.80665
+PARAMETERS = ("inv_mass", "c1_per_mass", "c2_per_mass", "c3_per_mass", "g")
 SCALE = np.array([1e-4, 1.0, 0.1, 0.01, 1.0])
 DEFAULT_FORGETTING = 0.9995  # per accepted sample; at 10 Hz a memory of ~200 s of valid driving
 MEASUREMENT_VAR = 0.01  # (0.1 m/s²)²: the acceleration residual the covariance is scaled to
 MAX_COVARIANCE_TRACE = 1.0  # a few times the prior: forgetting must not wind P up where data are silent
+# Random-walk standard deviations per 0.1 s sample, in scaled units. Mass and resistance drift only
+# with fuel burn and tyre temperature; g does not drift.
+DEFAULT_DRIFT = np.array([2e-6, 2e-6, 2e-6, 2e-6, 0.0])
+# Joint grade: g·sin(α) wanders about 0.02 m/s² per √s (≈ 0.2 % grade per √s), per 0.1 s sample.
+# Mass is then learned from force changes faster than the grade changes. On flat roads that works
+# (within 2 % on the transient cycle); on hilly ones a driver holding speed pushes harder uphill, force
+# follows grade, and "a heavier truck" explains the force as well as the grade does: mass comes out
+# 30 to 70 % heavy there (the benchmark's no-accelerometer rows). A looser grade trades that bias for
+# noise, and the speed derivative's smoothing biases the fast force changes the same way.
+JOINT_GRADE_DRIFT = np.array([2e-6, 0.0, 2e-6, 2e-6, 0.02 * math.sqrt(0.1)])
 
 
 @dataclass(frozen=True)
-class RlsState:
+class ParameterState:
     theta: np.ndarray  # scaled parameters θ / SCALE
     covariance: np.ndarray
     noise_var: float  # running variance of the a-priori error, m²/s⁴
     accepted: int
+    log_likelihood: float  # Σ over accepted samples of log N(error; 0, innovation variance)
 
 
-def rls_init(
+def parameter_prior(
     prior_mass_kg: float = 10_000.0,
     prior_crr: float = 0.008,
     prior_c3: float = 3.0,
     mass_uncertainty: float = 0.5,
-) -> RlsState:
-    """A prior: mass known to ±``mass_uncertainty`` (relative, one sigma), g known to about 1 %."""
+    joint_grade: bool = False,
+    offset_sigma_mps2: float = 0.0,
+) -> ParameterState:
+    """A prior: mass known to ±``mass_uncertainty`` (relative, one sigma), g known to about 1 %.
+
+    With ``joint_grade`` the last parameter is g·sin(α), a priori flat road ± 5 % grade. An
+    accelerometer offset b (``offset_sigma_mps2``, one sigma) lands in C1/m, which then is C_rr·g − b
+    (see estimators/offset.py): its prior widens accordingly.
+    """
     theta = np.array([1 / prior_mass_kg, prior_crr * G, 0.0, prior_c3 / prior_mass_kg, G]) / SCALE
     sigma = np.abs(theta) * np.array([mass_uncertainty, 0.5, 0.0, 1.0, 0.01])
+    sigma[1] = math.hypot(sigma[1], offset_sigma_mps2 / SCALE[1])
     sigma[2] = 0.05  # C2/m: prior 0 ± 5e-3 (N/(m/s))/kg
-    return RlsState(theta, np.diag(sigma**2), noise_var=MEASUREMENT_VAR, accepted=0)
+    if joint_grade:
+        theta[4], sigma[4] = 0.0, 0.05 * G
+        sigma[1] *= 0.4  # C1 and a constant grade look alike: lean on the tyre's known rolling resistance
+    return ParameterState(theta, np.diag(sigma**2), MEASUREMENT_VAR, accepted=0, log_likelihood=0.0)
 
 
-def regressor(force_n: ArrayLike, speed_mps: ArrayLike, sin_grade: ArrayLike) -> np.ndarray:
-    """φ for each sample, as rows: [F, −1, −v, −v², −sin α] (unscaled)."""
+def regressor(force_n: ArrayLike, speed_mps: ArrayLike, sin_grade: ArrayLike | None) -> np.ndarray:
+    """φ for each sample, as rows: [F, −1, −v, −v², −sin α] (unscaled).
+
+    ``sin_grade`` None means no grade is measured: the last column is −1, for a joint g·sin(α).
+    """
     force = np.asarray(force_n, float)
     speed = np.asarray(speed_mps, float)
-    return np.column_stack(
-        [force, -np.ones_like(force), -speed, -speed * speed, -np.asarray(sin_grade, float)]
-    )
+    last = -np.ones_like(force) if sin_grade is None else -np.asarray(sin_grade, float)
+    return np.column_stack([force, -np.ones_like(force), -speed, -speed * speed, last])
 
 
 def rls_update(
     phi: ArrayLike,
     accel: ArrayLike,
     valid: ArrayLike,
-    state: RlsState,
+    state: ParameterState,
     forgetting: float = DEFAULT_FORGETTING,
-) -> tuple[np.ndarray, RlsState]:
-    """Run the samples through the filter; invalid samples (braking, shifting, ...) leave it unchanged.
+) -> tuple[np.ndarray, ParameterState]:
+    """The baseline: RLS with exponential forgetting. Invalid samples (braking, shifting, ...) leave
+    the filter unchanged. Returns the physical parameter track θ (one row per sample) and the new state."""
 
-    Returns the physical parameter track θ (one row per sample) and the new state.
-    """
+    def time_update(p: np.ndarray, accepted: bool) -> None:
+        # Forgetting as a time update of the covariance (so P stays the parameter covariance).
+        if accepted and np.trace(p) < MAX_COVARIANCE_TRACE:
+            p /= forgetting
+
+    return _run(phi, accel, valid, state, time_update)
+
+
+def kalman_update(
+    phi: ArrayLike,
+    accel: ArrayLike,
+    valid: ArrayLike,
+    state: ParameterState,
+    drift: np.ndarray = DEFAULT_DRIFT,
+) -> tuple[np.ndarray, ParameterState]:
+    """A Kalman filter on θ as independent random walks: every sample, valid or not, adds ``drift``²
+    to the variances (time passes for a wandering grade either way); valid samples then correct."""
+    q = np.diag(np.asarray(drift, float) ** 2)
+
+    def time_update(p: np.ndarray, accepted: bool) -> None:
+        p += q
+
+    return _run(phi, accel, valid, state, time_update)
+
+
+def _run(phi, accel, valid, state: ParameterState, time_update) -> tuple[np.ndarray, ParameterState]:
     phi_scaled = np.atleast_2d(np.asarray(phi, float)) * SCALE
     accel = np.atleast_1d(np.asarray(accel, float))
     valid = np.atleast_1d(np.asarray(valid, bool))
     theta = state.theta.copy()
     p = state.covariance.copy()
-    noise_var = state.noise_var
-    accepted = state.accepted
+    noise_var, accepted, log_likelihood = state.noise_var, state.accepted, state.log_likelihood
     track = np.empty((len(accel), theta.size))
     for i in range(len(accel)):
+        time_update(p, bool(valid[i]))
         if valid[i]:
-            # Forgetting as a time update of the covariance (so P stays the parameter covariance).
-            if np.trace(p) < MAX_COVARIANCE_TRACE:
-                p /= forgetting
             x = phi_scaled[i]
             px = p @ x
             error = accel[i] - x @ theta
-            gain = px / (MEASUREMENT_VAR + x @ px)
+            innovation_var = MEASUREMENT_VAR + x @ px
+            gain = px / innovation_var
             theta += gain * error
             p -= np.outer(gain, px)
+            # Scored against the residual level actually seen, so that a noisier truck than
+            # MEASUREMENT_VAR assumes does not make small differences between filters look decisive.
+            spread = innovation_var * max(noise_var / MEASUREMENT_VAR, 1.0)
+            log_likelihood -= 0.5 * (error * error / spread + math.log(2 * math.pi * spread))
             noise_var += 0.01 * (error * error - noise_var)
             accepted += 1
         track[i] = theta * SCALE
-    return track, RlsState(theta, p, noise_var, accepted)
+    return track, ParameterState(theta, p, noise_var, accepted, log_likelihood)
+
+
+def reopen_mass(state: ParameterState, mass_uncertainty: float = 0.5) -> ParameterState:
+    """The same filter with its mass (and C3/m, which scales with 1/m) as uncertain as a prior: for
+    after a stop long enough to load or unload. C1/m = C_rr·g and g do not depend on payload."""
+    p = state.covariance.copy()
+    for index, relative in ((0, mass_uncertainty), (3, 1.0)):
+        p[index, :] = 0.0
+        p[:, index] = 0.0
+        p[index, index] = (relative * state.theta[index]) ** 2
+    return replace(state, covariance=p, log_likelihood=0.0)
 
 
 @dataclass(frozen=True)
@@ -99,10 +175,15 @@ class PhysicalEstimate:
     c2_n_per_mps: float
     c3_n_per_mps2: float
     g_mps2: float
+    # 95 % half-widths of C1, C2, C3 (per-mass terms times the mass) and of g (or g·sin α)
+    c1_half_width: float
+    c2_half_width: float
+    c3_half_width: float
+    g_half_width: float
 
 
-def physical(state: RlsState, rotating_mass_kg: float = 0.0) -> PhysicalEstimate:
-    """Physical parameters and a 95 % interval on mass, from the filter state.
+def physical(state: ParameterState, rotating_mass_kg: float = 0.0) -> PhysicalEstimate:
+    """Physical parameters with 95 % intervals, from the filter state.
 
     The filter identifies the mass the force balance sees; ``rotating_mass_kg`` (wheels and axles,
     J_w / r²) is part of it but not of the vehicle's mass, so it is taken off the reported mass.
@@ -112,8 +193,8 @@ def physical(state: RlsState, rotating_mass_kg: float = 0.0) -> PhysicalEstimate
     inertial = 1.0 / inv_mass if inv_mass > 0 else math.inf
     # P assumes MEASUREMENT_VAR; rescale by the residual variance actually seen.
     noise_ratio = max(state.noise_var / MEASUREMENT_VAR, 1.0)
-    sigma = math.sqrt(max(state.covariance[0, 0] * noise_ratio, 0.0)) * SCALE[0]
-    low_inv, high_inv = inv_mass + 1.96 * sigma, inv_mass - 1.96 * sigma
+    sigma = np.sqrt(np.maximum(np.diag(state.covariance) * noise_ratio, 0.0)) * SCALE
+    low_inv, high_inv = inv_mass + 1.96 * sigma[0], inv_mass - 1.96 * sigma[0]
     ci = (
         1.0 / low_inv - rotating_mass_kg if low_inv > 0 else 0.0,
         1.0 / high_inv - rotating_mass_kg if high_inv > 0 else math.inf,
@@ -126,4 +207,8 @@ def physical(state: RlsState, rotating_mass_kg: float = 0.0) -> PhysicalEstimate
         theta[2] * inertial,
         theta[3] * inertial,
         theta[4],
+        1.96 * sigma[1] * inertial,
+        1.96 * sigma[2] * inertial,
+        1.96 * sigma[3] * inertial,
+        1.96 * sigma[4],
     )

@@ -3,13 +3,21 @@ import math
 import numpy as np
 
 from fume_agent.estimators.grade import grade_filter_init, grade_filter_update
-from fume_agent.estimators.mass import physical, regressor, rls_init, rls_update
+from fume_agent.estimators.mass import (
+    JOINT_GRADE_DRIFT,
+    kalman_update,
+    parameter_prior,
+    physical,
+    regressor,
+    rls_update,
+)
+from fume_agent.estimators.payload import PayloadAwareFilter
 from fume_agent.signals import FrictionCurve
 
 G = 9.80665
 
 
-def _drive(seed: int, mass=12_000.0, c1=1100.0, c2=15.0, c3=3.5, seconds=400):
+def _drive(seed: int, mass=12_000.0, c1=1100.0, c2=15.0, c3=3.5, seconds=400, grade_known=True):
     """Synthetic regression data from the exact acceleration balance, with noisy acceleration."""
     rng = np.random.default_rng(seed)
     t = np.arange(0, seconds, 0.1)
@@ -18,12 +26,13 @@ def _drive(seed: int, mass=12_000.0, c1=1100.0, c2=15.0, c3=3.5, seconds=400):
     force = 6000 + 5000 * np.sin(t / 7.3) + 3000 * np.sin(t / 2.9)
     sin_grade = np.sin(np.arctan(grade))
     accel = (force - c1 - c2 * speed - c3 * speed**2) / mass - G * sin_grade
-    return regressor(force, speed, sin_grade), accel + rng.normal(0, 0.05, t.size)
+    phi = regressor(force, speed, sin_grade if grade_known else None)
+    return phi, accel + rng.normal(0, 0.05, t.size)
 
 
 def test_rls_recovers_mass_resistance_and_g():
     phi, accel = _drive(3)
-    _, state = rls_update(phi, accel, np.ones(len(accel), bool), rls_init(prior_mass_kg=9000))
+    _, state = rls_update(phi, accel, np.ones(len(accel), bool), parameter_prior(prior_mass_kg=9000))
     estimate = physical(state)
     assert abs(estimate.mass_kg / 12_000 - 1) < 0.01
     assert abs(estimate.c1_n / 1100 - 1) < 0.1
@@ -36,16 +45,62 @@ def test_rls_recovers_mass_resistance_and_g():
 def test_rls_is_streamable_in_chunks_and_skips_invalid_samples():
     phi, accel = _drive(4, seconds=100)
     valid = np.arange(len(accel)) % 3 != 0
-    whole, state_whole = rls_update(phi, accel, valid, rls_init())
-    state = rls_init()
+    whole, state_whole = rls_update(phi, accel, valid, parameter_prior())
+    state = parameter_prior()
     pieces = []
     for chunk in np.array_split(np.arange(len(accel)), 7):
         track, state = rls_update(phi[chunk], accel[chunk], valid[chunk], state)
         pieces.append(track)
     assert np.allclose(np.vstack(pieces), whole)
     assert state.accepted == valid.sum() == state_whole.accepted
-    _, untouched = rls_update(phi, accel, np.zeros(len(accel), bool), rls_init())
-    assert np.array_equal(untouched.theta, rls_init().theta)
+    _, untouched = rls_update(phi, accel, np.zeros(len(accel), bool), parameter_prior())
+    assert np.array_equal(untouched.theta, parameter_prior().theta)
+
+
+def test_kalman_filter_recovers_mass_resistance_and_g():
+    phi, accel = _drive(3)
+    _, state = kalman_update(phi, accel, np.ones(len(accel), bool), parameter_prior(prior_mass_kg=9000))
+    estimate = physical(state)
+    assert abs(estimate.mass_kg / 12_000 - 1) < 0.01
+    assert abs(estimate.c3_n_per_mps2 / 3.5 - 1) < 0.1
+    assert abs(estimate.g_mps2 - G) < 0.1
+    low, high = estimate.mass_ci95
+    assert low < 12_000 < high
+    assert (
+        estimate.c3_n_per_mps2 - estimate.c3_half_width
+        < 3.5
+        < estimate.c3_n_per_mps2 + estimate.c3_half_width
+    )
+
+
+def test_joint_grade_without_accelerometer_recovers_mass_and_follows_the_road():
+    phi, accel = _drive(6, seconds=600, grade_known=False)
+    prior = parameter_prior(prior_mass_kg=9000, prior_crr=1100 / 12_000 / G, joint_grade=True)
+    track, state = kalman_update(phi, accel, np.ones(len(accel), bool), prior, JOINT_GRADE_DRIFT)
+    assert abs(physical(state).mass_kg / 12_000 - 1) < 0.03
+    t = np.arange(0, 600, 0.1)
+    true_sin = np.sin(np.arctan(0.03 * np.sin(t / 37)))
+    late = t > 100
+    assert math.sqrt(np.mean((track[late, 4] / G - true_sin[late]) ** 2)) < 0.003  # 0.3 % grade
+
+
+def test_payload_change_after_a_stop_is_adopted_and_an_unchanged_one_is_not():
+    before_phi, before_accel = _drive(7, mass=12_000.0)
+    valid = np.ones(len(before_accel), bool)
+    for kind in ("kalman", "rls"):
+        unchanged = PayloadAwareFilter(kind, parameter_prior(prior_mass_kg=12_000))
+        changed = PayloadAwareFilter(kind, parameter_prior(prior_mass_kg=12_000))
+        for f in (unchanged, changed):
+            f.update(before_phi, before_accel, valid)
+            f.parked()
+        same_phi, same_accel = _drive(8, mass=12_000.0, seconds=200)
+        unchanged.update(same_phi, same_accel, valid[: len(same_accel)])
+        heavy_phi, heavy_accel = _drive(8, mass=16_000.0, seconds=200)
+        changed.update(heavy_phi[:300], heavy_accel[:300], valid[:300])  # 30 s of excitation
+        assert unchanged.changes == 0 and unchanged.candidate is None, kind
+        assert changed.changes == 1, kind
+        assert abs(physical(changed.state).mass_kg / 16_000 - 1) < 0.03, kind
+        assert abs(physical(unchanged.state).mass_kg / 12_000 - 1) < 0.01, kind
 
 
 def test_grade_filter_tracks_a_hill_through_acceleration_steps():
@@ -64,7 +119,8 @@ def test_grade_filter_tracks_a_hill_through_acceleration_steps():
     is_speed = np.concatenate([np.zeros(t_acc.size, bool), np.ones(speed_idx.size, bool)])
     order = np.argsort(times, kind="stable")
     state = grade_filter_init()
-    t_out, estimate, _ = grade_filter_update(times[order], values[order], is_speed[order], state)
+    t_out, estimate, sigma, _ = grade_filter_update(times[order], values[order], is_speed[order], state)
+    assert 0.0003 < sigma[-1] < 0.003  # the filter's own uncertainty is of the size of its error
     true = np.interp(t_out, t_acc, grade)
     settled = t_out > 10
     error = estimate[settled] - np.interp(t_out[settled] - 1.0, t_acc, grade)  # read one second late
