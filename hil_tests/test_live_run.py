@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 
-from tools.processes import spawn, stop, wait_for
+from tools.processes import AGENT_DRAIN_S, AGENT_READY_S, running, wait_for
 from tools.rrd import entity_rows
 from tools.scoring import score
 
@@ -12,50 +12,16 @@ CYCLE_S = 120.0
 
 
 def test_live_run_meets_accuracy_floors(bench, hub, tmp_path):
-    agent = spawn(
-        "fume_agent.cli",
-        [
-            "run",
-            "--bus",
-            bench.bus,
-            *bench.zenoh_args(),
-            "--estimates",
-            str(tmp_path / "estimates.jsonl"),
-            "--rerun-save",
-            str(tmp_path / "agent.rrd"),
-        ],
-        log=tmp_path / "agent.log",
+    agent_run = bench.agent_args(save_to=tmp_path)
+    emulator_run = bench.emulator_args(
+        CYCLE_S, "--payload-kg", "1500", "--seed", "7", cycle="vecto_regional", save_to=tmp_path
     )
-    try:
-        time.sleep(2.0)
-        emulator = spawn(
-            "emulator.cli",
-            [
-                "run",
-                "--vehicle",
-                "lmtv",
-                "--cycle",
-                "vecto_regional",
-                "--payload-kg",
-                "1500",
-                "--bus",
-                bench.bus,
-                "--seed",
-                "7",
-                "--duration",
-                str(CYCLE_S),
-                *bench.zenoh_args(),
-                "--truth",
-                str(tmp_path / "truth.jsonl"),
-                "--rerun-save",
-                str(tmp_path / "emulator.rrd"),
-            ],
-            log=tmp_path / "emulator.log",
-        )
-        assert wait_for(emulator, CYCLE_S + 60) == 0, (tmp_path / "emulator.log").read_text()
-        time.sleep(3.0)
-    finally:
-        agent_status = stop(agent)
+    with running("fume_agent.cli", agent_run, log=tmp_path / "agent.log") as agent:
+        time.sleep(AGENT_READY_S)
+        with running("emulator.cli", emulator_run, log=tmp_path / "emulator.log") as emulator:
+            assert wait_for(emulator, CYCLE_S + 60) == 0, (tmp_path / "emulator.log").read_text()
+        time.sleep(AGENT_DRAIN_S)
+    agent_status = agent.returncode
     agent_log = (tmp_path / "agent.log").read_text()
     assert agent_status == 0, agent_log
     print((tmp_path / "emulator.log").read_text(), agent_log, sep="\n")

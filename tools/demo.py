@@ -7,16 +7,15 @@ from __future__ import annotations
 
 import argparse
 import math
+import subprocess
 import sys
 import threading
 import time
 from collections import deque
 from pathlib import Path
 
-import zenoh
-
-from fume_hil.streams import Sample, StreamCollector, zenoh_config
-from tools.processes import Bench, spawn, stop, wait_for
+from fume_hil.streams import Sample
+from tools.processes import AGENT_DRAIN_S, AGENT_READY_S, Bench, hub, running, stop, wait_for
 from tools.scoring import score
 
 
@@ -66,73 +65,48 @@ class _Board:
             return pairs
 
 
+def _print_rows(emulator: subprocess.Popen, board: _Board) -> None:
+    """Truth beside estimates every few seconds while the emulator runs."""
+    header = ("time", "speed km/h", "mass true", "mass est", "grade true", "grade est")
+    print(" ".join(f"{h:>10}" for h in header))
+    started = time.monotonic()
+    while emulator.poll() is None:
+        time.sleep(5.0)
+        (speed, _), (mass, mass_est), (grade, grade_est) = board.row(("speed_mps", "mass_kg", "grade"))
+        print(
+            f"{time.monotonic() - started:10.0f} {3.6 * speed:10.1f} {mass:10.0f} {mass_est:10.0f} "
+            f"{100 * grade:9.2f}% {100 * grade_est:9.2f}%",
+            flush=True,
+        )
+
+
 def run(args: argparse.Namespace) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     bench = Bench.on_free_ports(args.bus)
     board = _Board()
-    session = zenoh.open(zenoh_config(listen=[bench.zenoh_endpoint]))
-    collector = StreamCollector(session, bench.vehicle_id, on_sample=board)
     print(f"bus {bench.bus}, zenoh hub {bench.zenoh_endpoint}, output in {args.out}/", flush=True)
-    agent = spawn(
-        "fume_agent.cli",
-        [
-            "run",
-            "--bus",
-            bench.bus,
-            *bench.zenoh_args(),
-            "--estimates",
-            str(args.out / "estimates.jsonl"),
-            "--rerun-save",
-            str(args.out / "agent.rrd"),
-        ],
-        log=args.out / "agent.log",
+    agent_run = bench.agent_args(save_to=args.out)
+    emulator_run = bench.emulator_args(
+        args.duration,
+        "--payload-kg",
+        str(args.payload_kg),
+        "--seed",
+        str(args.seed),
+        cycle=args.cycle,
+        save_to=args.out,
     )
-    time.sleep(2.0)  # the agent must be listening before the engine's first EC1 broadcast
-    emulator = spawn(
-        "emulator.cli",
-        [
-            "run",
-            "--vehicle",
-            "lmtv",
-            "--cycle",
-            args.cycle,
-            "--payload-kg",
-            str(args.payload_kg),
-            "--bus",
-            bench.bus,
-            "--seed",
-            str(args.seed),
-            "--duration",
-            str(args.duration),
-            *bench.zenoh_args(),
-            "--truth",
-            str(args.out / "truth.jsonl"),
-            "--rerun-save",
-            str(args.out / "emulator.rrd"),
-        ],
-        log=args.out / "emulator.log",
-    )
-    header = ("time", "speed km/h", "mass true", "mass est", "grade true", "grade est")
-    print(" ".join(f"{h:>10}" for h in header))
-    started = time.monotonic()
-    try:
-        while emulator.poll() is None:
-            time.sleep(5.0)
-            (speed, _), (mass, mass_est), (grade, grade_est) = board.row(("speed_mps", "mass_kg", "grade"))
-            print(
-                f"{time.monotonic() - started:10.0f} {3.6 * speed:10.1f} {mass:10.0f} {mass_est:10.0f} "
-                f"{100 * grade:9.2f}% {100 * grade_est:9.2f}%",
-                flush=True,
-            )
-        wait_for(emulator, 30.0)
-        time.sleep(3.0)  # the agent releases estimates a couple of seconds after the frames
-    finally:
-        stop(emulator)
+    with (
+        hub(bench, on_sample=board) as collector,
+        running("fume_agent.cli", agent_run, log=args.out / "agent.log") as agent,
+    ):
+        time.sleep(AGENT_READY_S)
+        with running("emulator.cli", emulator_run, log=args.out / "emulator.log") as emulator:
+            _print_rows(emulator, board)
+            wait_for(emulator, 30.0)
+        time.sleep(AGENT_DRAIN_S)
         stop(agent)
-    truth = {name: collector.samples("truth", name) for name in ("mass_kg", "grade")}
-    estimates = {name: collector.samples("estimate", name) for name in ("mass_kg", "grade")}
-    collector.close()
-    session.close()
+        truth = {name: collector.samples("truth", name) for name in ("mass_kg", "grade")}
+        estimates = {name: collector.samples("estimate", name) for name in ("mass_kg", "grade")}
     if emulator.returncode != 0 or agent.returncode != 0:
         print(
             f"emulator exit {emulator.returncode}, agent exit {agent.returncode}: see {args.out}/*.log",

@@ -1,18 +1,25 @@
 """Start the emulator and the agent as separate OS processes on one bus, with a zenoh hub beside them.
 
-Used by the demo and by the HIL tests, so both exercise exactly what a bench engineer runs.
+Used by the demo, the HIL tests and the live benchmarks, so all exercise exactly what a bench engineer runs.
 """
 
 from __future__ import annotations
 
 import os
+import random
 import socket
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+
+from fume_hil.streams import Sample, StreamCollector, zenoh_config
+
+AGENT_READY_S = 2.0  # the agent must be listening before the engine's first EC1 broadcast
+AGENT_DRAIN_S = 3.0  # the agent releases estimates a couple of seconds after the frames
 
 
 def free_tcp_port() -> int:
@@ -21,12 +28,28 @@ def free_tcp_port() -> int:
         return sock.getsockname()[1]
 
 
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def private_multicast_bus() -> str:
+    """A udp_multicast group and port no other run on this host is using, so runs never hear each other."""
+    group = f"239.74.{random.randint(1, 254)}.{random.randint(1, 254)}"
+    return f"udp_multicast:{group}:{_free_udp_port()}"
+
+
 @dataclass(frozen=True)
 class Bench:
-    """One run's wiring: the bus everyone shares and the zenoh endpoint the hub listens on."""
+    """One run's wiring: the bus everyone shares and the zenoh endpoint the hub listens on (None: zenoh off).
+
+    ``vehicle_id`` names the emulator's vehicle profile and the agent's installation as well (the built-in
+    ones share their names).
+    """
 
     bus: str
-    zenoh_endpoint: str
+    zenoh_endpoint: str | None
     vehicle_id: str = "lmtv"
 
     @classmethod
@@ -37,8 +60,60 @@ class Bench:
             bus = default_spec()
         return cls(bus, f"tcp/127.0.0.1:{free_tcp_port()}", vehicle_id)
 
-    def zenoh_args(self) -> list[str]:
-        return ["--zenoh-connect", self.zenoh_endpoint]
+    @classmethod
+    def private(cls, vehicle_id: str = "lmtv") -> Bench:
+        """On a private udp_multicast bus (see :func:`private_multicast_bus`) and a free zenoh port."""
+        return cls.on_free_ports(private_multicast_bus(), vehicle_id)
+
+    def _zenoh_args(self) -> list[str]:
+        return ["--no-zenoh"] if self.zenoh_endpoint is None else ["--zenoh-connect", self.zenoh_endpoint]
+
+    def emulator_args(
+        self,
+        duration_s: float,
+        *extra: str,
+        cycle: str | None = None,
+        bus_profile: str | None = None,
+        save_to: Path | None = None,
+    ) -> list[str]:
+        """``emulator.cli`` arguments for a real-time run, truth to the hub; ``save_to`` is a folder for its
+        truth.jsonl and emulator.rrd. Unset options keep the CLI's defaults (the vehicle's cycle and bus)."""
+        args = ["run", "--vehicle", self.vehicle_id, "--bus", self.bus, "--duration", str(duration_s)]
+        if cycle is not None:
+            args += ["--cycle", cycle]
+        if bus_profile is not None:
+            args += ["--bus-profile", bus_profile]
+        if save_to is not None:
+            args += ["--truth", str(save_to / "truth.jsonl"), "--rerun-save", str(save_to / "emulator.rrd")]
+        return [*args, *self._zenoh_args(), *extra]
+
+    def agent_args(self, *extra: str, save_to: Path | None = None) -> list[str]:
+        """``fume_agent.cli`` arguments for a live run, estimates to the hub; ``save_to`` is a folder for its
+        estimates.jsonl and agent.rrd."""
+        args = ["run", "--vehicle", self.vehicle_id, "--bus", self.bus]
+        if save_to is not None:
+            args += ["--estimates", str(save_to / "estimates.jsonl")]
+            args += ["--rerun-save", str(save_to / "agent.rrd")]
+        return [*args, *self._zenoh_args(), *extra]
+
+
+@contextmanager
+def hub(bench: Bench, on_sample: Callable[[str, Sample], None] | None = None) -> Iterator[StreamCollector]:
+    """A zenoh peer listening on the bench endpoint (scouting off), collecting every sample of its vehicle;
+    the subscriber is undeclared before the session closes."""
+    import zenoh
+
+    if bench.zenoh_endpoint is None:
+        raise ValueError("this bench has zenoh off")
+    session = zenoh.open(zenoh_config(listen=[bench.zenoh_endpoint]))
+    try:
+        collector = StreamCollector(session, bench.vehicle_id, on_sample)
+        try:
+            yield collector
+        finally:
+            collector.close()
+    finally:
+        session.close()
 
 
 def spawn(module: str, args: Sequence[str], log: Path | None = None) -> subprocess.Popen:
@@ -55,6 +130,16 @@ def spawn(module: str, args: Sequence[str], log: Path | None = None) -> subproce
     finally:
         if stream is not None:
             stream.close()
+
+
+@contextmanager
+def running(module: str, args: Sequence[str], log: Path | None = None) -> Iterator[subprocess.Popen]:
+    """:func:`spawn`, and :func:`stop` on the way out whatever happened, so that no process strays."""
+    process = spawn(module, args, log)
+    try:
+        yield process
+    finally:
+        stop(process)
 
 
 def record_afap(log: Path, *args: str, timeout_s: float = 900.0) -> subprocess.CompletedProcess:

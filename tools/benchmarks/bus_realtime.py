@@ -9,41 +9,25 @@ from __future__ import annotations
 
 import argparse
 import json
-import random
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-from tools.processes import spawn, wait_for
+from tools.processes import Bench, private_multicast_bus, running, wait_for
 
 
 def _run(profile: str, duration: float, folder: Path) -> dict[str, float]:
-    group = f"239.74.{random.randint(1, 254)}.{random.randint(1, 254)}"
-    bus = f"udp_multicast:{group}:{random.randint(20000, 60000)}"
+    bench = Bench(private_multicast_bus(), None, "mrap")
     counts, summary = folder / f"{profile}.counts.json", folder / f"{profile}.summary.json"
-    receiver = spawn("tools.benchmarks.bus_receiver", ["--bus", bus, "--out", str(counts)])
-    time.sleep(1.5)
-    emulator = spawn(
-        "emulator.cli",
-        [
-            "run",
-            "--vehicle",
-            "mrap",
-            "--bus-profile",
-            profile,
-            "--bus",
-            bus,
-            "--duration",
-            str(duration),
-            "--no-zenoh",
-            "--quiet",
-            "--summary-json",
-            str(summary),
-        ],
+    emulator_run = bench.emulator_args(
+        duration, "--quiet", "--summary-json", str(summary), bus_profile=profile
     )
-    wait_for(emulator, duration + 60)
-    wait_for(receiver, 60)
+    with running("tools.benchmarks.bus_receiver", ["--bus", bench.bus, "--out", str(counts)]) as receiver:
+        time.sleep(1.5)
+        with running("emulator.cli", emulator_run) as emulator:
+            wait_for(emulator, duration + 60)
+        wait_for(receiver, 60)
     figures = json.loads(summary.read_text())
     figures["received"] = json.loads(counts.read_text())["frames"]
     figures["lost"] = figures["frames"] - figures["received"]
