@@ -24,8 +24,10 @@ import numpy as np
 from bus_profiles import BusProfile
 from emulator.cycles import DriveCycle
 from emulator.driver import Driver, NominalVehicle
+from emulator.faults import FaultTargets, FaultTimeline
 from emulator.network import Network, NetworkStats
 from emulator.plant.base import Plant
+from emulator.scenarios import Scenario
 from emulator.sinks import FrameSink, TruthSink
 from emulator.vehicles import VehicleProfile
 from fume_hil.j1939.transport import TimedFrame
@@ -51,6 +53,7 @@ class RunSettings:
     seed: int
     step_s: float = 0.01
     duration_s: float | None = None
+    scenario: Scenario | None = None
 
     @property
     def mass_kg(self) -> float:
@@ -73,6 +76,7 @@ class RunSummary:
     speed_rms_error_mps: float = 0.0
     lateness_ms: np.ndarray = field(default_factory=lambda: np.zeros(0))  # per frame, live runs
     network: NetworkStats = field(default_factory=NetworkStats)
+    pending_events: tuple[str, ...] = ()  # scenario events that never began
 
     @property
     def bus_load(self) -> float:
@@ -114,6 +118,8 @@ class RunSummary:
                 f"received by transport: PGN {message.pgn:#06x} from {message.source:#04x}, "
                 f"{len(message.data)} bytes: {message.data.hex()}"
             )
+        if self.pending_events:
+            lines.append("scenario events that never began: " + ", ".join(self.pending_events))
         figures = self.figures(bitrate)
         if "lateness_p99_ms" in figures:
             lines.append(
@@ -140,23 +146,34 @@ class Emulation:
             self.state.setdefault(key, value)
         self.rng = np.random.default_rng(settings.seed)
         self.network = Network(settings.bus_profile, self.rng)
-        c1 = params["crr"] * settings.mass_kg * G
-        self.driver = Driver(
-            settings.cycle,
-            NominalVehicle(
-                settings.mass_kg,
-                c1,
-                params["c2_n_per_mps"],
-                0.5 * params["air_density"] * params["cda_m2"],
-                params["brake_max_force_n"],
-            ),
-            plant=self.state,
+        self.driver = Driver(settings.cycle, self._nominal(settings.mass_kg), plant=self.state)
+        self.faults = (
+            None
+            if settings.scenario is None
+            else FaultTimeline(settings.scenario, FaultTargets(set_payload=self._set_payload))
         )
+
+    def _nominal(self, mass_kg: float) -> NominalVehicle:
+        """The healthy truck at `mass_kg`, as the driver knows it."""
+        p = self.state
+        return NominalVehicle(
+            mass_kg,
+            p["crr"] * mass_kg * G,
+            p["c2_n_per_mps"],
+            0.5 * p["air_density"] * p["cda_m2"],
+            p["brake_max_force_n"],
+        )
+
+    def _set_payload(self, payload_kg: float) -> None:
+        mass = self.settings.vehicle.curb_mass_kg + payload_kg
+        self.plant.set_parameter("mass_kg", mass)
+        self.state["mass_kg"] = mass  # truth, and what the weighing system (CVW, VW) reports
+        self.driver.vehicle = self._nominal(mass)  # the driver saw the truck loaded
 
     def truth(self) -> dict[str, float]:
         s = self.state
         return {
-            "mass_kg": self.settings.mass_kg,
+            "mass_kg": s["mass_kg"],
             "grade": s["grade"],
             "speed_mps": s["speed_mps"],
             "accel_mps2": s["accel_mps2"],
@@ -214,8 +231,13 @@ class Emulation:
                     for arbitration_id, data in inbox.drain():
                         outbox.queue(t, network.receive(arbitration_id, data, t, self.state))
                     outbox.send_due(t)
+                if self.faults is not None:
+                    self.faults.update(t, self.state)
                 if t >= next_truth - 1e-9:
                     truth.publish(t, self.truth())
+                    if self.faults is not None:
+                        for name, value, extra in self.faults.truth():
+                            truth.publish_sample(t, name, value, extra)
                     next_truth += TRUTH_PERIOD_S
                 if t >= next_stats - 1e-9:
                     stats = {"bus_load_pct": 100.0 * (frames.bits - stats_bits) / (bitrate * STATS_PERIOD_S)}
@@ -257,6 +279,9 @@ class Emulation:
             speed_rms_error_mps=math.sqrt(speed_error_sq / max(step, 1)),
             lateness_ms=np.asarray(outbox.lateness_ms, dtype=float),
             network=network.stats,
+            pending_events=tuple(
+                f"{event.name} ({event.kind})" for event in (self.faults.pending() if self.faults else ())
+            ),
         )
 
     def _advance(self, t: float, dt: float) -> None:

@@ -6,6 +6,7 @@ import multiprocessing
 import multiprocessing.connection
 import time
 from pathlib import Path
+from typing import Any
 
 import can
 
@@ -133,8 +134,16 @@ class TruthSink:
         if not (self.publisher.active or self.rerun.enabled):
             return  # an --afap run into a log alone: nobody to tell
         for name, value in values.items():
-            sample = self.publisher.publish(name, value, t_sim)
-            self.rerun.scalar(f"truth/{name}", sample.t_wall if self.wall_clock else t_sim, value)
+            self.publish_sample(t_sim, name, value)
+
+    def publish_sample(
+        self, t_sim: float, name: str, value: float, extra: dict[str, Any] | None = None
+    ) -> None:
+        """One truth sample, with extra fields beside the value (a fault's kind and onset)."""
+        if not (self.publisher.active or self.rerun.enabled):
+            return
+        sample = self.publisher.publish(name, value, t_sim, **(extra or {}))
+        self.rerun.scalar(f"truth/{name}", sample.t_wall if self.wall_clock else t_sim, value)
 
     def close(self) -> None:
         self.publisher.close()

@@ -25,6 +25,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--plant", default="builtin", help="plant: builtin, or fmu:PATH (default builtin)")
     parser.add_argument("--seed", type=int, default=7)
     parser.add_argument("--duration", type=float, help="stop after this many simulated seconds")
+    parser.add_argument("--scenario", help="fault scenario: a shipped scenario's name or a .toml path")
     parser.add_argument(
         "--afap", action="store_true", help="as fast as possible, into --record (no live bus)"
     )
@@ -56,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
     from emulator.cycles import load_cycle
     from emulator.plant import open_plant
     from emulator.runner import Emulation, RunSettings
+    from emulator.scenarios import load_scenario
     from emulator.sinks import FrameSink, TruthSink, open_log_writer
     from emulator.vehicles import ProfileError, load_vehicle
     from fume_hil.bus import default_spec, open_bus
@@ -73,7 +75,13 @@ def run(args: argparse.Namespace) -> int:
     if args.route:
         cycle = cycle.with_route(load_cycle(args.route), args.route_start_m)
     bus_profile = load_bus_profile(args.bus_profile or vehicle.id)
-    settings = RunSettings(vehicle, bus_profile, cycle, args.payload_kg, args.seed, duration_s=args.duration)
+    scenario = None
+    if args.scenario:
+        scenario = load_scenario(args.scenario)
+        scenario.check(vehicle.payload_max_kg)
+    settings = RunSettings(
+        vehicle, bus_profile, cycle, args.payload_kg, args.seed, duration_s=args.duration, scenario=scenario
+    )
     vehicle_id = args.vehicle_id or vehicle.id
 
     # Open everything that can fail on bad input before anything is written.
@@ -81,6 +89,12 @@ def run(args: argparse.Namespace) -> int:
         plant = open_plant(args.plant)
     except ValueError as err:
         raise InputError("--plant", str(err)) from None
+    if scenario is not None:
+        try:
+            scenario.check_plant(plant.parameter_names)
+        except InputError:
+            plant.close()
+            raise
     try:
         log = open_log_writer(args.record, background=args.afap) if args.record else None
     except ValueError as err:
@@ -98,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
         where = f"log {args.record}" if args.afap else f"bus {args.bus or default_spec()}"
         print(
             f"emulating {vehicle.name} ({settings.mass_kg:.0f} kg) on {cycle.name} "
-            f"({settings.end_s:.0f} s) → {where}",
+            f"({settings.end_s:.0f} s) → {where}" + (f", scenario {scenario.name}" if scenario else ""),
             file=sys.stderr,
         )
     try:

@@ -1,5 +1,7 @@
 """Shared test data: a plausible vehicle state, as the emulator's plant and accumulators produce it."""
 
+import dataclasses
+
 import pytest
 
 TRUCK_STATE = {
@@ -42,3 +44,54 @@ TRUCK_STATE = {
 @pytest.fixture
 def truck_state() -> dict[str, float]:
     return dict(TRUCK_STATE)
+
+
+@pytest.fixture
+def run_scenario(tmp_path):
+    """Run the emulator in process, as fast as possible, on a cycle and a scenario given as text.
+
+    Returns the truth samples by name and the bus frames as (time, id, data), read back from the
+    log and truth files the run wrote.
+    """
+    import can
+
+    from bus_profiles import load_bus_profile
+    from emulator.cycles import parse_cycle
+    from emulator.plant import open_plant
+    from emulator.runner import Emulation, RunSettings
+    from emulator.scenarios import parse_scenario
+    from emulator.sinks import FrameSink, LogWriter, TruthSink
+    from emulator.vehicles import load_vehicle
+    from fume_hil.streams import StreamPublisher, read_jsonl
+    from fume_hil.viz import RerunLog
+
+    def run(cycle_csv, scenario=None, payload_kg=0.0, vehicle="lmtv", bus_profile=None, **plant):
+        import tomllib
+
+        profile = load_vehicle(vehicle)
+        if plant:
+            profile = dataclasses.replace(profile, plant_parameters={**profile.plant_parameters, **plant})
+        settings = RunSettings(
+            profile,
+            bus_profile or load_bus_profile(vehicle),
+            parse_cycle(cycle_csv, "test.csv", "test"),
+            payload_kg,
+            seed=3,
+            scenario=None if scenario is None else parse_scenario(tomllib.loads(scenario), "test.toml", "t"),
+        )
+        log, truth_path = tmp_path / "bus.log", tmp_path / "truth.jsonl"
+        frames = FrameSink(None, LogWriter(log))
+        truth = TruthSink(
+            StreamPublisher("test", "truth", None, truth_path), RerunLog(None), wall_clock=False
+        )
+        with open_plant("builtin") as plant_:
+            summary = Emulation(settings, plant_).run(frames, truth, realtime=False)
+        frames.close()
+        truth.close()
+        by_name = {}
+        for sample in read_jsonl(truth_path):
+            by_name.setdefault(sample.name, []).append(sample)
+        bus = [(m.timestamp, m.arbitration_id, bytes(m.data)) for m in can.LogReader(str(log))]
+        return by_name, bus, summary
+
+    return run

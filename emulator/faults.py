@@ -1,0 +1,81 @@
+"""A scenario played against a run: each event triggers at its time or distance and acts on the truck.
+
+The timeline is stepped once per plant step, before the step. It tells the emulation what changes
+through :class:`FaultTargets`, and what is happening as truth: every event that has begun is a
+``fault/<name>`` sample at each truth tick, valued at its current severity (a ramp's value so far),
+with its kind and onset time.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from emulator.scenarios import Event, Scenario
+
+STOPPED_MPS = 0.05  # payload_change: the truck counts as standing still below this speed
+
+
+@dataclass
+class FaultTargets:
+    """What the events act on, supplied by the emulation."""
+
+    set_payload: Callable[[float], None]
+
+
+@dataclass
+class _Running:
+    event: Event
+    armed_s: float | None = None  # trigger reached (payload_change then waits for a stop)
+    stopped_since: float | None = None
+    onset_s: float | None = None
+    value: float = 0.0
+
+
+class FaultTimeline:
+    def __init__(self, scenario: Scenario, targets: FaultTargets) -> None:
+        self.scenario = scenario
+        self.targets = targets
+        self._running = [_Running(event) for event in scenario.events]
+
+    def update(self, t: float, state: Mapping[str, float]) -> None:
+        for run in self._running:
+            event = run.event
+            if run.armed_s is None:
+                reached = t >= event.at_s if event.at_s is not None else state["distance_m"] >= event.at_m
+                if not reached:
+                    continue
+                run.armed_s = t
+            if run.onset_s is None:
+                if event.kind == "payload_change" and not self._stood_long_enough(run, t, state):
+                    continue
+                run.onset_s = t
+                self._begin(run)
+
+    def _stood_long_enough(self, run: _Running, t: float, state: Mapping[str, float]) -> bool:
+        """The load changes only once the truck has stood still for the event's stop_s."""
+        if state["speed_mps"] >= STOPPED_MPS:
+            run.stopped_since = None
+            return False
+        if run.stopped_since is None:
+            run.stopped_since = t
+        return t - run.stopped_since >= run.event.stop_s - 1e-9
+
+    def _begin(self, run: _Running) -> None:
+        event = run.event
+        run.value = event.severity
+        if event.kind == "payload_change":
+            self.targets.set_payload(event.severity)
+
+    def truth(self) -> list[tuple[str, float, dict[str, Any]]]:
+        """(stream name, value, extra fields) of every event that has begun."""
+        return [
+            (f"fault/{run.event.name}", run.value, {"kind": run.event.kind, "onset_s": round(run.onset_s, 6)})
+            for run in self._running
+            if run.onset_s is not None
+        ]
+
+    def pending(self) -> list[Event]:
+        """Events that never began (a payload change that found no stop, a trigger beyond the run)."""
+        return [run.event for run in self._running if run.onset_s is None]

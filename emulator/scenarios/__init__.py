@@ -1,0 +1,213 @@
+"""Fault scenarios: a timeline of events at a simulation time or a distance, read from TOML.
+
+A scenario file is a ``[scenario]`` table (name, description) and an array of ``[[events]]``. Every event
+has a ``kind``, a trigger (``at_s``, simulation seconds, or ``at_m``, metres driven) and a ``name`` that
+names its truth stream ``fault/<name>`` (default: the kind). The kinds, with the field that carries each
+one's severity, are in :data:`KINDS`; ``emulator/scenarios/README.md`` describes them. The shipped
+scenarios (``*.toml`` beside this module) load by name, any other by path.
+
+The model here is format-neutral (:class:`Scenario`, :class:`Event`); only :func:`load_scenario` knows TOML.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from fume_hil.errors import InputError
+
+STOP_S = 3.0  # payload_change: how long the truck must stand still before the load changes
+
+
+@dataclass(frozen=True)
+class Kind:
+    """One kind of event: which field holds its severity, the range it must lie in, whether it ramps."""
+
+    field: str
+    unit: str
+    low: float
+    high: float
+    rampable: bool
+    description: str
+    parameter: str | None = None  # the plant parameter it acts through
+    choices: tuple[str, ...] = ()  # a text severity: these words, taking the values 1, 2, ...
+
+
+KINDS: dict[str, Kind] = {
+    "payload_change": Kind(
+        "payload_kg",
+        "kg",
+        0.0,
+        math.inf,
+        False,
+        "new payload, applied at the first stop from the trigger on",
+        parameter="mass_kg",
+    ),
+}
+
+
+@dataclass(frozen=True)
+class Event:
+    kind: str
+    name: str
+    severity: float
+    """The value of the kind's field (a choice is its 1-based index); published as the truth value."""
+    at_s: float | None = None
+    at_m: float | None = None
+    ramp_s: float = 0.0
+    stop_s: float = STOP_S
+    where: str = ""
+    """Where the event was defined, ``<file>: events[<i>]``, for errors found when it meets a vehicle."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    events: tuple[Event, ...]
+    source: str
+
+    def of_kind(self, *kinds: str) -> list[Event]:
+        return [event for event in self.events if event.kind in kinds]
+
+    def check(self, payload_max_kg: float) -> None:
+        """Checks that need the vehicle: raises InputError naming the event's field."""
+        for event in self.of_kind("payload_change"):
+            if event.severity > payload_max_kg:
+                raise InputError(
+                    f"{event.where}.payload_kg",
+                    f"{event.severity:g} kg exceeds the vehicle's payload_max_kg {payload_max_kg:g}",
+                )
+
+    def check_plant(self, parameters: frozenset[str]) -> None:
+        """Every event that acts through a plant parameter needs a plant that has it."""
+        for event in self.events:
+            parameter = KINDS[event.kind].parameter
+            if parameter is not None and parameter not in parameters:
+                raise InputError(
+                    f"{event.where}.kind",
+                    f"{event.kind} needs plant parameter {parameter!r}, which this plant lacks",
+                )
+
+
+_NAME = re.compile(r"[a-z][a-z0-9_]*")
+_COMMON = {"kind", "name", "at_s", "at_m", "ramp_s"}
+
+
+def builtin_scenarios() -> list[str]:
+    return sorted(f.name[:-5] for f in resources.files(__name__).iterdir() if f.name.endswith(".toml"))
+
+
+def load_scenario(name_or_path: str) -> Scenario:
+    """A shipped scenario by name (``payload_drop``) or a TOML file by path; errors are InputError lines."""
+    path = Path(name_or_path)
+    if path.suffix == ".toml":
+        source = str(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except OSError as err:
+            raise InputError(source, f"cannot read scenario ({err.strerror})") from None
+    else:
+        entry = resources.files(__name__).joinpath(f"{name_or_path}.toml")
+        if not entry.is_file():
+            known = ", ".join(builtin_scenarios())
+            raise InputError(
+                f"scenario {name_or_path!r}", f"no such scenario (shipped: {known}; or a .toml path)"
+            )
+        source, text = f"emulator/scenarios/{name_or_path}.toml", entry.read_text(encoding="utf-8")
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise InputError(source, f"not valid TOML ({err})") from None
+    return parse_scenario(doc, source, path.stem)
+
+
+def parse_scenario(doc: dict[str, Any], source: str, default_name: str) -> Scenario:
+    _known(doc, {"scenario", "events"}, source)
+    head = doc.get("scenario", {})
+    if not isinstance(head, dict):
+        raise InputError(f"{source}: scenario", "must be a table")
+    _known(head, {"name", "description"}, f"{source}: scenario")
+    name = _text(head.get("name", default_name), f"{source}: scenario.name")
+    description = _text(head.get("description", ""), f"{source}: scenario.description", empty=True)
+    raw_events = doc.get("events")
+    if not isinstance(raw_events, list) or not raw_events:
+        raise InputError(f"{source}: events", "needs at least one [[events]] table")
+    events = tuple(_event(table, f"{source}: events[{i}]") for i, table in enumerate(raw_events))
+    names = [event.name for event in events]
+    for i, event in enumerate(events):
+        if event.name in names[:i]:
+            raise InputError(f"{event.where}.name", f"{event.name!r} is already used by an earlier event")
+    return Scenario(name, description, events, source)
+
+
+def _event(table: Any, where: str) -> Event:
+    if not isinstance(table, dict):
+        raise InputError(where, "must be a table")
+    kind_name = _text(table.get("kind"), f"{where}.kind")
+    kind = KINDS.get(kind_name)
+    if kind is None:
+        raise InputError(f"{where}.kind", f"unknown kind {kind_name!r} (known: {', '.join(KINDS)})")
+    extra = {"stop_s"} if kind_name == "payload_change" else set()
+    _known(table, _COMMON | {kind.field} | extra, where)
+    name = _text(table.get("name", kind_name), f"{where}.name")
+    if not _NAME.fullmatch(name):
+        raise InputError(f"{where}.name", f"{name!r} must be lower case letters, digits and _ (a zenoh key)")
+    triggers = [key for key in ("at_s", "at_m") if key in table]
+    if len(triggers) != 1:
+        raise InputError(where, "needs exactly one trigger: at_s (simulation time) or at_m (distance)")
+    at = _number(table[triggers[0]], f"{where}.{triggers[0]}", 0.0)
+    ramp_s = _number(table.get("ramp_s", 0.0), f"{where}.ramp_s", 0.0)
+    if ramp_s and not kind.rampable:
+        raise InputError(f"{where}.ramp_s", f"a {kind_name} event happens at once: it cannot ramp")
+    if kind.field not in table:
+        raise InputError(f"{where}.{kind.field}", f"missing: the {kind.description} ({kind.unit})")
+    severity = _severity(table[kind.field], kind, f"{where}.{kind.field}")
+    return Event(
+        kind_name,
+        name,
+        severity,
+        at_s=at if triggers[0] == "at_s" else None,
+        at_m=at if triggers[0] == "at_m" else None,
+        ramp_s=ramp_s,
+        stop_s=_number(table.get("stop_s", STOP_S), f"{where}.stop_s", 0.0),
+        where=where,
+    )
+
+
+def _severity(value: Any, kind: Kind, where: str) -> float:
+    if kind.choices:
+        if value not in kind.choices:
+            raise InputError(where, f"must be one of {', '.join(map(repr, kind.choices))}, got {value!r}")
+        return float(kind.choices.index(value) + 1)
+    x = _number(value, where)
+    if not kind.low <= x <= kind.high:
+        hi = "" if math.isinf(kind.high) else f" and <= {kind.high:g}"
+        raise InputError(where, f"must be a number >= {kind.low:g}{hi}, got {x:g}")
+    return x
+
+
+def _number(value: Any, where: str, minimum: float = -math.inf) -> float:
+    # bool is an int in Python, but `true` is not a number in a scenario
+    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    if not ok or value < minimum:
+        bound = "" if math.isinf(minimum) else f" >= {minimum:g}"
+        raise InputError(where, f"must be a number{bound}, got {value!r}")
+    return float(value)
+
+
+def _text(value: Any, where: str, empty: bool = False) -> str:
+    if not isinstance(value, str) or not (empty or value.strip()):
+        raise InputError(where, f"must be a {'' if empty else 'non-empty '}string, got {value!r}")
+    return value
+
+
+def _known(table: dict[str, Any], known: set[str], where: str) -> None:
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise InputError(where, f"unknown field(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})")
