@@ -4,6 +4,9 @@ The timeline is stepped once per plant step, before the step. It tells the emula
 through :class:`FaultTargets`, and what is happening as truth: every event that has begun is a
 ``fault/<name>`` sample at each truth tick, valued at its current severity (a ramp's value so far),
 with its kind and onset time.
+
+A ramp runs from the value its target had at the onset to the event's severity over ``ramp_s``. When a
+later event takes over the same target (a second friction step), the earlier one stops acting on it.
 """
 
 from __future__ import annotations
@@ -12,7 +15,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from emulator.scenarios import Event, Scenario
+from emulator.scenarios import KINDS, Event, Scenario
 
 STOPPED_MPS = 0.05  # payload_change: the truck counts as standing still below this speed
 
@@ -22,36 +25,50 @@ class FaultTargets:
     """What the events act on, supplied by the emulation."""
 
     set_payload: Callable[[float], None]
+    set_parameter: Callable[[str, float], None]
+    """A tunable plant parameter, mid-run."""
 
 
 @dataclass
 class _Running:
     event: Event
+    target: str | None  # the plant parameter a ramp or step writes
     armed_s: float | None = None  # trigger reached (payload_change then waits for a stop)
     stopped_since: float | None = None
     onset_s: float | None = None
-    value: float = 0.0
+    start: float = 0.0  # the target's value at the onset
+    value: float = 0.0  # the target's value now
 
 
 class FaultTimeline:
-    def __init__(self, scenario: Scenario, targets: FaultTargets) -> None:
+    def __init__(self, scenario: Scenario, targets: FaultTargets, parameters: Mapping[str, float]) -> None:
+        """``parameters``: the plant parameters the run started with (where the ramps start from)."""
         self.scenario = scenario
         self.targets = targets
-        self._running = [_Running(event) for event in scenario.events]
+        self._running = [
+            _Running(event, None if event.kind == "payload_change" else KINDS[event.kind].parameter)
+            for event in scenario.events
+        ]
+        self._values = {run.target: parameters[run.target] for run in self._running if run.target}
+        self._owner: dict[str, _Running] = {}  # target -> the event acting on it
+        self._ramping: list[_Running] = []
 
     def update(self, t: float, state: Mapping[str, float]) -> None:
         for run in self._running:
             event = run.event
+            if run.onset_s is not None:
+                continue
             if run.armed_s is None:
                 reached = t >= event.at_s if event.at_s is not None else state["distance_m"] >= event.at_m
                 if not reached:
                     continue
                 run.armed_s = t
-            if run.onset_s is None:
-                if event.kind == "payload_change" and not self._stood_long_enough(run, t, state):
-                    continue
-                run.onset_s = t
-                self._begin(run)
+            if event.kind == "payload_change" and not self._stood_long_enough(run, t, state):
+                continue
+            run.onset_s = t
+            self._begin(run)
+        if self._ramping:
+            self._ramp(t)
 
     def _stood_long_enough(self, run: _Running, t: float, state: Mapping[str, float]) -> bool:
         """The load changes only once the truck has stood still for the event's stop_s."""
@@ -64,9 +81,31 @@ class FaultTimeline:
 
     def _begin(self, run: _Running) -> None:
         event = run.event
-        run.value = event.severity
         if event.kind == "payload_change":
+            run.value = event.severity
             self.targets.set_payload(event.severity)
+            return
+        target = run.target
+        self._owner[target] = run
+        run.start = run.value = self._values[target]
+        if event.ramp_s > 0:
+            self._ramping.append(run)
+        else:
+            self._write(run, event.severity)
+
+    def _ramp(self, t: float) -> None:
+        for run in list(self._ramping):
+            if self._owner[run.target] is not run:
+                self._ramping.remove(run)  # taken over by a later event
+                continue
+            share = min((t - run.onset_s) / run.event.ramp_s, 1.0)
+            self._write(run, run.start + (run.event.severity - run.start) * share)
+            if share >= 1.0:
+                self._ramping.remove(run)
+
+    def _write(self, run: _Running, value: float) -> None:
+        run.value = self._values[run.target] = value
+        self.targets.set_parameter(run.target, value)
 
     def truth(self) -> list[tuple[str, float, dict[str, Any]]]:
         """(stream name, value, extra fields) of every event that has begun."""

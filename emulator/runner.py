@@ -147,11 +147,10 @@ class Emulation:
         self.rng = np.random.default_rng(settings.seed)
         self.network = Network(settings.bus_profile, self.rng)
         self.driver = Driver(settings.cycle, self._nominal(settings.mass_kg), plant=self.state)
-        self.faults = (
-            None
-            if settings.scenario is None
-            else FaultTimeline(settings.scenario, FaultTargets(set_payload=self._set_payload))
-        )
+        self.faults = None
+        if settings.scenario is not None:
+            targets = FaultTargets(set_payload=self._set_payload, set_parameter=self._set_parameter)
+            self.faults = FaultTimeline(settings.scenario, targets, params)
 
     def _nominal(self, mass_kg: float) -> NominalVehicle:
         """The healthy truck at `mass_kg`, as the driver knows it."""
@@ -164,10 +163,13 @@ class Emulation:
             p["brake_max_force_n"],
         )
 
+    def _set_parameter(self, name: str, value: float) -> None:
+        self.plant.set_parameter(name, value)
+        self.state[name] = value
+
     def _set_payload(self, payload_kg: float) -> None:
         mass = self.settings.vehicle.curb_mass_kg + payload_kg
-        self.plant.set_parameter("mass_kg", mass)
-        self.state["mass_kg"] = mass  # truth, and what the weighing system (CVW, VW) reports
+        self._set_parameter("mass_kg", mass)  # in the state: truth, and what CVW and VW report
         self.driver.vehicle = self._nominal(mass)  # the driver saw the truck loaded
 
     def truth(self) -> dict[str, float]:

@@ -48,6 +48,27 @@ KINDS: dict[str, Kind] = {
         "new payload, applied at the first stop from the trigger on",
         parameter="mass_kg",
     ),
+    # Accelerated wear of accessories, wheel bearings or hub: more drag torque on the engine.
+    "friction": Kind(
+        "multiplier", "1", 0.0, 10.0, True, "factor on engine friction", parameter="friction_multiplier"
+    ),
+    "bsfc": Kind("multiplier", "1", 0.0, 10.0, True, "factor on the BSFC map", parameter="bsfc_multiplier"),
+    "rolling_resistance": Kind(
+        "multiplier", "1", 0.0, 10.0, True, "factor on rolling resistance C1", parameter="rolling_multiplier"
+    ),
+    "thermostat": Kind(
+        "state",
+        "1",
+        1.0,
+        2.0,
+        False,
+        "thermostat failure",
+        parameter="thermostat_state",
+        choices=("stuck_open", "stuck_closed"),
+    ),
+    "oil_pump_wear": Kind(
+        "health", "1", 0.0, 1.0, True, "oil pump health, 1 new .. 0 no delivery", parameter="oil_pump_health"
+    ),
 }
 
 

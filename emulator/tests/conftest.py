@@ -46,13 +46,23 @@ def truck_state() -> dict[str, float]:
     return dict(TRUCK_STATE)
 
 
-@pytest.fixture
-def run_scenario(tmp_path):
-    """Run the emulator in process, as fast as possible, on a cycle and a scenario given as text.
-
-    Returns the truth samples by name and the bus frames as (time, id, data), read back from the
-    log and truth files the run wrote.
+def _emulate(
+    directory,
+    cycle_csv,
+    scenario=None,
+    payload_kg=0.0,
+    vehicle="lmtv",
+    bus_profile=None,
+    session=None,
+    **plant,
+):
+    """Run the emulator in process, as fast as possible, on a cycle and a scenario given as text, into
+    files in ``directory``. Returns the truth samples by name, the bus frames as (time, id, data), both
+    read back from the files the run wrote, and the run summary. ``plant`` overrides vehicle parameters;
+    truth also goes to zenoh if a ``session`` is given.
     """
+    import tomllib
+
     import can
 
     from bus_profiles import load_bus_profile
@@ -65,33 +75,52 @@ def run_scenario(tmp_path):
     from fume_hil.streams import StreamPublisher, read_jsonl
     from fume_hil.viz import RerunLog
 
-    def run(cycle_csv, scenario=None, payload_kg=0.0, vehicle="lmtv", bus_profile=None, **plant):
-        import tomllib
+    profile = load_vehicle(vehicle)
+    if plant:
+        profile = dataclasses.replace(profile, plant_parameters={**profile.plant_parameters, **plant})
+    settings = RunSettings(
+        profile,
+        bus_profile or load_bus_profile(vehicle),
+        parse_cycle(cycle_csv, "test.csv", "test"),
+        payload_kg,
+        seed=3,
+        scenario=None if scenario is None else parse_scenario(tomllib.loads(scenario), "test.toml", "t"),
+    )
+    log, truth_path = directory / "bus.log", directory / "truth.jsonl"
+    frames = FrameSink(None, LogWriter(log))
+    truth = TruthSink(StreamPublisher("test", "truth", session, truth_path), RerunLog(None), wall_clock=False)
+    with open_plant("builtin") as plant_:
+        summary = Emulation(settings, plant_).run(frames, truth, realtime=False)
+    frames.close()
+    truth.close()
+    by_name = {}
+    for sample in read_jsonl(truth_path):
+        by_name.setdefault(sample.name, []).append(sample)
+    bus = [(m.timestamp, m.arbitration_id, bytes(m.data)) for m in can.LogReader(str(log))]
+    return by_name, bus, summary
 
-        profile = load_vehicle(vehicle)
-        if plant:
-            profile = dataclasses.replace(profile, plant_parameters={**profile.plant_parameters, **plant})
-        settings = RunSettings(
-            profile,
-            bus_profile or load_bus_profile(vehicle),
-            parse_cycle(cycle_csv, "test.csv", "test"),
-            payload_kg,
-            seed=3,
-            scenario=None if scenario is None else parse_scenario(tomllib.loads(scenario), "test.toml", "t"),
-        )
-        log, truth_path = tmp_path / "bus.log", tmp_path / "truth.jsonl"
-        frames = FrameSink(None, LogWriter(log))
-        truth = TruthSink(
-            StreamPublisher("test", "truth", None, truth_path), RerunLog(None), wall_clock=False
-        )
-        with open_plant("builtin") as plant_:
-            summary = Emulation(settings, plant_).run(frames, truth, realtime=False)
-        frames.close()
-        truth.close()
-        by_name = {}
-        for sample in read_jsonl(truth_path):
-            by_name.setdefault(sample.name, []).append(sample)
-        bus = [(m.timestamp, m.arbitration_id, bytes(m.data)) for m in can.LogReader(str(log))]
-        return by_name, bus, summary
 
-    return run
+@pytest.fixture(scope="session")
+def emulate():
+    """_emulate, for tests that keep their runs in a directory of their own (module-scoped caches)."""
+    return _emulate
+
+
+@pytest.fixture
+def run_scenario(tmp_path):
+    """_emulate into the test's tmp_path."""
+    return lambda *args, **kwargs: _emulate(tmp_path, *args, **kwargs)
+
+
+@pytest.fixture(scope="session")
+def decode():
+    """Physical values of one message's signals in a list of (time, id, data) frames: [(time, {...})]."""
+    from bus_profiles import load_database
+    from fume_hil.j1939.ids import split_id
+
+    def decode(bus, name):
+        message = load_database().get_message_by_name(name)
+        pgn = split_id(message.frame_id).pgn
+        return [(t, message.decode(data)) for t, i, data in bus if split_id(i).pgn == pgn]
+
+    return decode
