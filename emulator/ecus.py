@@ -15,7 +15,7 @@ import cantools
 import numpy as np
 
 from bus_profiles import BusProfile, SensorProfile, load_database
-from emulator.sensors import SensorModel
+from emulator.sensors import SensorFault, SensorModel
 from fume_hil.j1939.ids import frame_id, split_id
 from fume_hil.j1939.raw import not_available as all_ones
 from fume_hil.j1939.raw import valid_max
@@ -191,7 +191,10 @@ class GroupEncoder:
         message: cantools.database.Message,
         sensors: Mapping[str, SensorProfile],
         not_available: tuple[str, ...] = (),
+        faults: Mapping[str, SensorFault] | None = None,
     ) -> None:
+        """``faults``: signal -> a scenario's fault on its sensor (the signal gets a sensor model for it)."""
+        faults = faults or {}
         self.message = message
         for signal in message.signals:
             if signal.byte_order != "little_endian" or signal.is_signed or signal.is_float:
@@ -205,7 +208,9 @@ class GroupEncoder:
                 float(signal.offset),
                 all_ones(signal.length),
                 valid_max(signal.length),
-                SensorModel(sensors[signal.name], phase=index) if signal.name in sensors else None,
+                SensorModel(sensors.get(signal.name, SensorProfile()), index, faults.get(signal.name))
+                if signal.name in sensors or signal.name in faults
+                else None,
             )
             for index, signal in enumerate(message.signals)
         ]
@@ -314,8 +319,9 @@ class Group:
         object.__setattr__(self, "arbitration_id", frame_id(self.pgn, self.source_address, self.priority))
 
 
-def build_groups(profile: BusProfile) -> list[Group]:
-    """The groups of a bus profile, phased so that groups of one period do not all collide."""
+def build_groups(profile: BusProfile, faults: Mapping[str, SensorFault] | None = None) -> list[Group]:
+    """The groups of a bus profile, phased so that groups of one period do not all collide; ``faults``
+    as for GroupEncoder."""
     database = load_database()
     groups = []
     for index, (name, entry) in enumerate(sorted(profile.messages.items())):
@@ -336,7 +342,7 @@ def build_groups(profile: BusProfile) -> list[Group]:
                 message.length,
                 entry.drop_rate,
                 entry.jitter_s,
-                GroupEncoder(message, profile.sensors, entry.not_available),
+                GroupEncoder(message, profile.sensors, entry.not_available, faults),
             )
         )
     return groups

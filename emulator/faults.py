@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from emulator.scenarios import KINDS, Event, Scenario
+from emulator.sensors import SensorFault
 
 STOPPED_MPS = 0.05  # payload_change: the truck counts as standing still below this speed
 
@@ -27,12 +28,29 @@ class FaultTargets:
     set_payload: Callable[[float], None]
     set_parameter: Callable[[str, float], None]
     """A tunable plant parameter, mid-run."""
+    sensor_faults: Mapping[str, SensorFault]
+    """Signal -> its sensor's fault, for every signal a sensor event of the scenario acts on."""
+    silence: Callable[[frozenset[str]], None]
+    """The parameter groups that must stay off the bus now."""
+
+
+def sensor_signals(scenario: Scenario) -> set[str]:
+    """The signals a scenario's sensor faults act on (each needs a SensorFault in FaultTargets)."""
+    return {KINDS[event.kind].sensor[0] for event in scenario.events if KINDS[event.kind].sensor}
+
+
+def _target(event: Event) -> str | None:
+    """What a ramp or step writes: a plant parameter, or ``<signal>.<SensorFault field>``."""
+    kind = KINDS[event.kind]
+    if kind.sensor is not None:
+        return ".".join(kind.sensor)
+    return None if event.kind == "payload_change" else kind.parameter  # a payload has its own path
 
 
 @dataclass
 class _Running:
     event: Event
-    target: str | None  # the plant parameter a ramp or step writes
+    target: str | None  # what a ramp or step writes (see _target)
     armed_s: float | None = None  # trigger reached (payload_change then waits for a stop)
     stopped_since: float | None = None
     onset_s: float | None = None
@@ -45,13 +63,12 @@ class FaultTimeline:
         """``parameters``: the plant parameters the run started with (where the ramps start from)."""
         self.scenario = scenario
         self.targets = targets
-        self._running = [
-            _Running(event, None if event.kind == "payload_change" else KINDS[event.kind].parameter)
-            for event in scenario.events
-        ]
-        self._values = {run.target: parameters[run.target] for run in self._running if run.target}
+        self._running = [_Running(event, _target(event)) for event in scenario.events]
+        # A sensor starts healthy; a plant parameter at what the run started with.
+        self._values = {run.target: parameters.get(run.target, 0.0) for run in self._running if run.target}
         self._owner: dict[str, _Running] = {}  # target -> the event acting on it
         self._ramping: list[_Running] = []
+        self._dropouts: list[_Running] = []  # begun and not yet over
 
     def update(self, t: float, state: Mapping[str, float]) -> None:
         for run in self._running:
@@ -69,6 +86,8 @@ class FaultTimeline:
             self._begin(run)
         if self._ramping:
             self._ramp(t)
+        if self._dropouts:
+            self._end_dropouts(t)
 
     def _stood_long_enough(self, run: _Running, t: float, state: Mapping[str, float]) -> bool:
         """The load changes only once the truck has stood still for the event's stop_s."""
@@ -84,6 +103,11 @@ class FaultTimeline:
         if event.kind == "payload_change":
             run.value = event.severity
             self.targets.set_payload(event.severity)
+            return
+        if event.kind == "dropout":
+            run.value = 1.0
+            self._dropouts.append(run)
+            self._silence()
             return
         target = run.target
         self._owner[target] = run
@@ -103,9 +127,24 @@ class FaultTimeline:
             if share >= 1.0:
                 self._ramping.remove(run)
 
+    def _end_dropouts(self, t: float) -> None:
+        over = [run for run in self._dropouts if t >= run.onset_s + run.event.severity - 1e-9]
+        for run in over:
+            run.value = 0.0
+            self._dropouts.remove(run)
+        if over:
+            self._silence()
+
+    def _silence(self) -> None:
+        self.targets.silence(frozenset(group for run in self._dropouts for group in run.event.groups))
+
     def _write(self, run: _Running, value: float) -> None:
         run.value = self._values[run.target] = value
-        self.targets.set_parameter(run.target, value)
+        signal, _, field = run.target.partition(".")
+        if field:
+            setattr(self.targets.sensor_faults[signal], field, value)
+        else:
+            self.targets.set_parameter(run.target, value)
 
     def truth(self) -> list[tuple[str, float, dict[str, Any]]]:
         """(stream name, value, extra fields) of every event that has begun."""

@@ -21,6 +21,7 @@ import numpy as np
 
 from bus_profiles import BusProfile, EcuProfile
 from emulator.ecus import Group, build_groups
+from emulator.sensors import SensorFault
 from fume_hil.can_bits import extended_frame_bits
 from fume_hil.j1939.claim import AddressClaimer
 from fume_hil.j1939.dm1 import Dtc, Lamps, encode_dm1
@@ -78,10 +79,17 @@ def _per_axle(state: State) -> list[dict[str, float]]:
 
 
 class Network:
-    def __init__(self, profile: BusProfile, rng: np.random.Generator) -> None:
+    def __init__(
+        self,
+        profile: BusProfile,
+        rng: np.random.Generator,
+        sensor_faults: Mapping[str, SensorFault] | None = None,
+    ) -> None:
+        """``sensor_faults``: signal -> a scenario's fault on its sensor."""
         self.profile = profile
         self.rng = rng
-        groups = build_groups(profile)
+        self.silenced: frozenset[str] = frozenset()  # groups a scenario's dropout keeps off the bus
+        groups = build_groups(profile, sensor_faults)
         self.periodic = [group for group in groups if group.period_s > 0]
         # (next deadline, group index): a tick looks only at the groups that are due.
         self._due = [(group.phase_s, index) for index, group in enumerate(self.periodic)]
@@ -130,6 +138,9 @@ class Network:
             ecu = self.ecus[group.ecu]
             if not ecu.claimer.can_transmit(t) or ecu.address != group.source_address:
                 continue  # an ECU that lost its address goes quiet
+            if group.name in self.silenced:
+                self.stats.counters["silenced"] += 1
+                continue
             data = group.encoder.encode(state, self.rng, t)
             if group.drop_rate and self.rng.random() < group.drop_rate:
                 self.stats.counters["dropped"] += 1
@@ -245,6 +256,8 @@ class Network:
             reply_to = requester if destination == ecu.address else GLOBAL_ADDRESS
             if pgn == PGN_DM1:
                 frames += self._send(PGN_DM1, ecu.dm1_payload(), ecu.address, reply_to, t, DM1_PRIORITY)
+            elif pgn in ecu.groups and ecu.groups[pgn].name in self.silenced:
+                continue  # a group in a dropout does not answer either
             elif pgn in ecu.groups:
                 group = ecu.groups[pgn]
                 for view in _per_axle(state) if group.name == "VW" else (state,):

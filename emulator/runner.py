@@ -24,10 +24,11 @@ import numpy as np
 from bus_profiles import BusProfile
 from emulator.cycles import DriveCycle
 from emulator.driver import Driver, NominalVehicle
-from emulator.faults import FaultTargets, FaultTimeline
+from emulator.faults import FaultTargets, FaultTimeline, sensor_signals
 from emulator.network import Network, NetworkStats
 from emulator.plant.base import Plant
 from emulator.scenarios import Scenario
+from emulator.sensors import SensorFault
 from emulator.sinks import FrameSink, TruthSink
 from emulator.vehicles import VehicleProfile
 from fume_hil.j1939.transport import TimedFrame
@@ -145,12 +146,14 @@ class Emulation:
         for key, value in STARTING_TOTALS.items():
             self.state.setdefault(key, value)
         self.rng = np.random.default_rng(settings.seed)
-        self.network = Network(settings.bus_profile, self.rng)
+        scenario = settings.scenario
+        sensor_faults = {} if scenario is None else {name: SensorFault() for name in sensor_signals(scenario)}
+        self.network = Network(settings.bus_profile, self.rng, sensor_faults)
         self.driver = Driver(settings.cycle, self._nominal(settings.mass_kg), plant=self.state)
         self.faults = None
-        if settings.scenario is not None:
-            targets = FaultTargets(set_payload=self._set_payload, set_parameter=self._set_parameter)
-            self.faults = FaultTimeline(settings.scenario, targets, params)
+        if scenario is not None:
+            targets = FaultTargets(self._set_payload, self._set_parameter, sensor_faults, self._silence)
+            self.faults = FaultTimeline(scenario, targets, params)
 
     def _nominal(self, mass_kg: float) -> NominalVehicle:
         """The healthy truck at `mass_kg`, as the driver knows it."""
@@ -166,6 +169,9 @@ class Emulation:
     def _set_parameter(self, name: str, value: float) -> None:
         self.plant.set_parameter(name, value)
         self.state[name] = value
+
+    def _silence(self, groups: frozenset[str]) -> None:
+        self.network.silenced = groups
 
     def _set_payload(self, payload_kg: float) -> None:
         mass = self.settings.vehicle.curb_mass_kg + payload_kg
@@ -218,6 +224,9 @@ class Emulation:
         gc.set_threshold(200_000, 50, 100)
         outbox.wall_start = time.perf_counter()
         outbox.queue(0.0, network.start(0.0, self.state))
+        faults = self.faults
+        if faults is not None:
+            faults.update(0.0, self.state)
         # Each tick's frames are built before its deadline, as an ECU fills its transmit buffer
         # ahead of the slot, so that at the deadline there is only sending left to do.
         outbox.queue(0.0, network.tick(0.0, self.state))
@@ -233,12 +242,10 @@ class Emulation:
                     for arbitration_id, data in inbox.drain():
                         outbox.queue(t, network.receive(arbitration_id, data, t, self.state))
                     outbox.send_due(t)
-                if self.faults is not None:
-                    self.faults.update(t, self.state)
                 if t >= next_truth - 1e-9:
                     truth.publish(t, self.truth())
-                    if self.faults is not None:
-                        for name, value, extra in self.faults.truth():
+                    if faults is not None:
+                        for name, value, extra in faults.truth():
                             truth.publish_sample(t, name, value, extra)
                     next_truth += TRUTH_PERIOD_S
                 if t >= next_stats - 1e-9:
@@ -259,6 +266,9 @@ class Emulation:
                 speed_error = self.driver.target - speed_before
                 speed_error_sq += speed_error * speed_error
                 network.observe(t + dt, self.state)
+                # Faults due at the next instant act on the frames built for it and on the next step.
+                if faults is not None:
+                    faults.update(t + dt, self.state)
                 # Frames due inside this step (BAM packets, jittered groups) leave at their own time,
                 # then the next tick's, built now, ahead of their deadline.
                 outbox.send_due(t + dt - 1e-9)

@@ -4,12 +4,16 @@ Applied in order: latency (the value sent is an older one), structural vibration
 (accelerometers), scale error, bias, Gaussian noise, an extra quantization coarser than the SPN's,
 and stuck episodes (the value freezes). Everything random comes from the emulator's seeded
 generator, so a run is reproducible for a seed.
+
+A scenario's sensor faults (an accelerometer offset, a speed-sensor scale error) come on top of the
+profile's scale error and bias, through a :class:`SensorFault` the scenario changes while the run goes.
 """
 
 from __future__ import annotations
 
 import bisect
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -19,9 +23,18 @@ G = 9.80665
 NORMAL_BLOCK = 1024
 
 
+@dataclass
+class SensorFault:
+    """A fault on one sensor, in the signal's physical unit; the scenario sets it mid-run."""
+
+    offset: float = 0.0
+    scale_error: float = 0.0  # relative: 0.05 reads 5 % high
+
+
 class SensorModel:
-    def __init__(self, profile: SensorProfile, phase: float = 0.0) -> None:
+    def __init__(self, profile: SensorProfile, phase: float = 0.0, fault: SensorFault | None = None) -> None:
         self.profile = profile
+        self.fault = fault
         self._pitch = math.radians(profile.mount_pitch_deg)
         self._phase = phase
         self._times: list[float] = []
@@ -61,6 +74,8 @@ class SensorModel:
             # A pitched accelerometer sees part of the vertical specific force g·cos(α).
             value = value * math.cos(self._pitch) + G * math.cos(math.atan(grade)) * math.sin(self._pitch)
         value = value * (1.0 + p.scale_error) + p.bias
+        if self.fault is not None:
+            value = value * (1.0 + self.fault.scale_error) + self.fault.offset
         if p.noise_sigma:
             value += p.noise_sigma * self._normal(rng)
         if p.quantization:

@@ -78,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     scenario = None
     if args.scenario:
         scenario = load_scenario(args.scenario)
-        scenario.check(vehicle.payload_max_kg)
+        scenario.check(vehicle.payload_max_kg, bus_profile)
     settings = RunSettings(
         vehicle, bus_profile, cycle, args.payload_kg, args.seed, duration_s=args.duration, scenario=scenario
     )

@@ -19,9 +19,11 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from bus_profiles import BusProfile, load_database
 from fume_hil.errors import InputError
 
 STOP_S = 3.0  # payload_change: how long the truck must stand still before the load changes
+G = 9.80665
 
 
 @dataclass(frozen=True)
@@ -35,6 +37,7 @@ class Kind:
     rampable: bool
     description: str
     parameter: str | None = None  # the plant parameter it acts through
+    sensor: tuple[str, str] | None = None  # or the signal and the SensorFault field
     choices: tuple[str, ...] = ()  # a text severity: these words, taking the values 1, 2, ...
 
 
@@ -69,6 +72,28 @@ KINDS: dict[str, Kind] = {
     "oil_pump_wear": Kind(
         "health", "1", 0.0, 1.0, True, "oil pump health, 1 new .. 0 no delivery", parameter="oil_pump_health"
     ),
+    # A chassis accelerometer that reads off by a constant (VDC2 longitudinal acceleration).
+    "accel_offset": Kind(
+        "offset_mps2",
+        "m/s2",
+        -G,
+        G,
+        True,
+        "offset on the longitudinal accelerometer",
+        sensor=("LongitudinalAcceleration", "offset"),
+    ),
+    # A wheel-speed sensor that reads high or low, as with the wrong tyre size programmed (CCVS1).
+    "speed_scale": Kind(
+        "scale_error",
+        "1",
+        -0.5,
+        0.5,
+        True,
+        "relative error of the wheel-based speed (0.05 reads 5 % high)",
+        sensor=("WheelBasedVehicleSpeed", "scale_error"),
+    ),
+    # Parameter groups that stop reaching the bus for a while (a connector, a failing ECU output).
+    "dropout": Kind("duration_s", "s", 0.0, math.inf, False, "how long the groups stay off the bus"),
 }
 
 
@@ -77,11 +102,13 @@ class Event:
     kind: str
     name: str
     severity: float
-    """The value of the kind's field (a choice is its 1-based index); published as the truth value."""
+    """The value of the kind's field (a choice is its 1-based index); the truth value, except that a
+    dropout is published as 1 while it lasts and 0 after."""
     at_s: float | None = None
     at_m: float | None = None
     ramp_s: float = 0.0
     stop_s: float = STOP_S
+    groups: tuple[str, ...] = ()  # dropout: the parameter groups (bus profile message names)
     where: str = ""
     """Where the event was defined, ``<file>: events[<i>]``, for errors found when it meets a vehicle."""
 
@@ -96,14 +123,28 @@ class Scenario:
     def of_kind(self, *kinds: str) -> list[Event]:
         return [event for event in self.events if event.kind in kinds]
 
-    def check(self, payload_max_kg: float) -> None:
-        """Checks that need the vehicle: raises InputError naming the event's field."""
-        for event in self.of_kind("payload_change"):
-            if event.severity > payload_max_kg:
+    def check(self, payload_max_kg: float, bus: BusProfile) -> None:
+        """Checks that need the vehicle and its bus: raises InputError naming the event's field."""
+        sent = {
+            signal.name
+            for name in bus.messages
+            for signal in load_database().get_message_by_name(name).signals
+        }
+        for event in self.events:
+            kind = KINDS[event.kind]
+            if event.kind == "payload_change" and event.severity > payload_max_kg:
                 raise InputError(
                     f"{event.where}.payload_kg",
                     f"{event.severity:g} kg exceeds the vehicle's payload_max_kg {payload_max_kg:g}",
                 )
+            if kind.sensor is not None and kind.sensor[0] not in sent:
+                raise InputError(
+                    f"{event.where}.kind",
+                    f"{event.kind} acts on {kind.sensor[0]}, which {bus.source} does not send",
+                )
+            for group in event.groups:
+                if group not in bus.messages:
+                    raise InputError(f"{event.where}.groups", f"{bus.source} sends no group {group!r}")
 
     def check_plant(self, parameters: frozenset[str]) -> None:
         """Every event that acts through a plant parameter needs a plant that has it."""
@@ -174,7 +215,7 @@ def _event(table: Any, where: str) -> Event:
     kind = KINDS.get(kind_name)
     if kind is None:
         raise InputError(f"{where}.kind", f"unknown kind {kind_name!r} (known: {', '.join(KINDS)})")
-    extra = {"stop_s"} if kind_name == "payload_change" else set()
+    extra = {"payload_change": {"stop_s"}, "dropout": {"groups"}}.get(kind_name, set())
     _known(table, _COMMON | {kind.field} | extra, where)
     name = _text(table.get("name", kind_name), f"{where}.name")
     if not _NAME.fullmatch(name):
@@ -189,6 +230,11 @@ def _event(table: Any, where: str) -> Event:
     if kind.field not in table:
         raise InputError(f"{where}.{kind.field}", f"missing: the {kind.description} ({kind.unit})")
     severity = _severity(table[kind.field], kind, f"{where}.{kind.field}")
+    groups = table.get("groups", [])
+    if kind_name == "dropout" and (
+        not isinstance(groups, list) or not groups or not all(isinstance(g, str) for g in groups)
+    ):
+        raise InputError(f"{where}.groups", f"must be a list of parameter group names, got {groups!r}")
     return Event(
         kind_name,
         name,
@@ -197,6 +243,7 @@ def _event(table: Any, where: str) -> Event:
         at_m=at if triggers[0] == "at_m" else None,
         ramp_s=ramp_s,
         stop_s=_number(table.get("stop_s", STOP_S), f"{where}.stop_s", 0.0),
+        groups=tuple(groups),
         where=where,
     )
 

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bus_profiles import load_bus_profile
 from emulator.scenarios import builtin_scenarios, load_scenario
 from fume_hil.errors import InputError
 
@@ -83,7 +84,7 @@ def test_duplicate_names_and_no_events_are_refused(tmp_path: Path) -> None:
 def test_payload_beyond_the_vehicle_is_refused(tmp_path: Path) -> None:
     scenario = _load_text(tmp_path, GOOD.replace("500", "5000"))
     with pytest.raises(InputError, match=r"events\[0\].payload_kg: 5000 kg exceeds .* 2268"):
-        scenario.check(2268.0)
+        scenario.check(2268.0, load_bus_profile("lmtv"))
 
 
 def test_cli_reports_a_bad_scenario_in_one_line_and_exits_2(tmp_path: Path) -> None:
