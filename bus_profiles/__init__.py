@@ -7,6 +7,7 @@ often, and how noisy each sensor is.
 
 from __future__ import annotations
 
+import itertools
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -31,6 +32,28 @@ def load_database() -> cantools.database.Database:
     return cantools.database.load_string(dbc_text(), database_format="dbc")
 
 
+LAMPS = ("amber_warning", "red_stop", "protect", "mil")  # DM1 lamps a monitor's DTC can light
+
+
+@dataclass(frozen=True)
+class MonitorProfile:
+    """A diagnostic an ECU runs on one of its own measurements, raising a DTC in its DM1 (J1939-73).
+
+    The DTC becomes active once ``signal`` has been beyond ``threshold`` (above it, or below it) for
+    ``debounce_s``, and inactive once it has been back by ``hysteresis`` for as long. ``threshold`` is
+    ((engine rpm, value), ...), linear between the points and held beyond them; one point is a constant.
+    """
+
+    spn: int
+    fmi: int
+    signal: str  # the DBC signal, e.g. EngineCoolantTemperature (its physical unit)
+    above: bool  # True: a fault when above the threshold; False: when below
+    threshold: tuple[tuple[float, float], ...]
+    hysteresis: float = 0.0
+    debounce_s: float = 1.0
+    lamp: str = "amber_warning"
+
+
 @dataclass(frozen=True)
 class EcuProfile:
     name: str
@@ -39,6 +62,7 @@ class EcuProfile:
     identity: int
     arbitrary_address_capable: bool = False
     dtcs: tuple[tuple[int, int, int], ...] = ()  # (SPN, FMI, occurrence count) active from the start
+    monitors: tuple[MonitorProfile, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -201,7 +225,9 @@ def load_bus_profile(name_or_path: str) -> BusProfile:
 
 
 def _ecu(name: str, table: dict[str, Any], where: str) -> EcuProfile:
-    _no_unknown_keys(table, {"address", "function", "identity", "arbitrary_address_capable", "dtcs"}, where)
+    _no_unknown_keys(
+        table, {"address", "function", "identity", "arbitrary_address_capable", "dtcs", "monitors"}, where
+    )
     address = _require(table, "address", int, where)
     if not 0 <= address <= 0xFD:
         raise InputError(f"{where}.address", f"{address} is not a claimable address (0..253)")
@@ -222,7 +248,53 @@ def _ecu(name: str, table: dict[str, Any], where: str) -> EcuProfile:
         _require(table, "identity", int, where),
         _optional(table, "arbitrary_address_capable", bool, where, False),
         tuple(dtcs),
+        tuple(
+            _monitor(entry, f"{where}.monitors[{index}]")
+            for index, entry in enumerate(_optional(table, "monitors", list, where, []))
+        ),
     )
+
+
+def _monitor(table: Any, where: str) -> MonitorProfile:
+    if not isinstance(table, dict):
+        raise InputError(where, "must be a table")
+    _no_unknown_keys(
+        table, {"spn", "fmi", "signal", "above", "below", "hysteresis", "debounce_s", "lamp"}, where
+    )
+    spn, fmi = _require(table, "spn", int, where), _require(table, "fmi", int, where)
+    if not 0 <= spn < 1 << 19:
+        raise InputError(f"{where}.spn", f"{spn} is outside 0..{(1 << 19) - 1}")
+    if not 0 <= fmi <= 31:
+        raise InputError(f"{where}.fmi", f"{fmi} is outside 0..31")
+    signal = _require(table, "signal", str, where)
+    if signal not in {s.name for message in load_database().messages for s in message.signals}:
+        raise InputError(f"{where}.signal", f"no signal {signal!r} in {DBC_NAME}")
+    sides = [key for key in ("above", "below") if key in table]
+    if len(sides) != 1:
+        raise InputError(where, "needs exactly one of above or below (a number, or [[rpm, value], ...])")
+    threshold = _threshold(table[sides[0]], f"{where}.{sides[0]}")
+    hysteresis = _optional(table, "hysteresis", float, where, 0.0)
+    debounce_s = _optional(table, "debounce_s", float, where, 1.0)
+    for key, value in (("hysteresis", hysteresis), ("debounce_s", debounce_s)):
+        if value < 0:
+            raise InputError(f"{where}.{key}", f"{value} is negative")
+    lamp = _optional(table, "lamp", str, where, "amber_warning")
+    if lamp not in LAMPS:
+        raise InputError(f"{where}.lamp", f"{lamp!r} is not a DM1 lamp ({', '.join(LAMPS)})")
+    return MonitorProfile(spn, fmi, signal, sides[0] == "above", threshold, hysteresis, debounce_s, lamp)
+
+
+def _threshold(value: Any, where: str) -> tuple[tuple[float, float], ...]:
+    if not isinstance(value, list):
+        return ((0.0, _typed(value, float, where)),)
+    points = []
+    for index, point in enumerate(value):
+        if not (isinstance(point, list) and len(point) == 2):
+            raise InputError(f"{where}[{index}]", f"expected [rpm, value], got {point!r}")
+        points.append(tuple(_typed(x, float, f"{where}[{index}]") for x in point))
+    if not points or any(b[0] <= a[0] for a, b in itertools.pairwise(points)):
+        raise InputError(where, "needs [rpm, value] points in increasing rpm")
+    return tuple(points)
 
 
 _SENSOR_FIELDS = {

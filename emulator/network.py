@@ -19,10 +19,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bus_profiles import BusProfile, EcuProfile
-from emulator.ecus import Group, build_groups
+from bus_profiles import BusProfile, EcuProfile, MonitorProfile
+from emulator.diagnostics import Monitor
+from emulator.ecus import SOURCES, Group, build_groups
 from emulator.sensors import SensorFault
 from fume_hil.can_bits import extended_frame_bits
+from fume_hil.errors import InputError
 from fume_hil.j1939.claim import AddressClaimer
 from fume_hil.j1939.dm1 import Dtc, Lamps, encode_dm1
 from fume_hil.j1939.ids import GLOBAL_ADDRESS, PGN_ADDRESS_CLAIMED, PGN_DM1, frame_id
@@ -45,19 +47,34 @@ class VirtualEcu:
     profile: EcuProfile
     claimer: AddressClaimer
     groups: dict[int, Group]  # by PGN, periodic and on request
-    dtcs: list[Dtc]
+    dtcs: list[Dtc]  # the profile's, active throughout
     next_dm1_s: float
+    monitors: list[Monitor] = field(default_factory=list)
 
     @property
     def address(self) -> int | None:
         return self.claimer.address
 
     @property
+    def active_dtcs(self) -> list[Dtc]:
+        return self.dtcs + [monitor.dtc() for monitor in self.monitors if monitor.active]
+
+    @property
     def lamps(self) -> Lamps:
-        return Lamps(amber_warning=1 if self.dtcs else 0)
+        lit = {monitor.profile.lamp: 1 for monitor in self.monitors if monitor.active}
+        if self.dtcs:
+            lit["amber_warning"] = 1
+        return Lamps(**lit)
 
     def dm1_payload(self) -> bytes:
-        return encode_dm1(self.lamps, self.dtcs)
+        return encode_dm1(self.lamps, self.active_dtcs)
+
+    def diagnose(self, t: float, state: State) -> bool:
+        """Run the monitors; True when a DTC became active or inactive."""
+        changed = False
+        for monitor in self.monitors:
+            changed |= monitor.update(t, state)
+        return changed
 
 
 @dataclass
@@ -65,6 +82,16 @@ class NetworkStats:
     counters: Counter[str] = field(default_factory=Counter)
     transport_counters: Counter[str] = field(default_factory=Counter)  # the transport manager's own
     received: list[Reassembled] = field(default_factory=list)  # transport messages addressed to our ECUs
+
+
+def _monitor(profile: BusProfile, ecu: str, index: int, monitor: MonitorProfile) -> Monitor:
+    source = SOURCES.get(monitor.signal)
+    if source is None:
+        raise InputError(
+            f"{profile.source}: ecus.{ecu}.monitors[{index}].signal",
+            f"the emulated truck has no value for {monitor.signal}",
+        )
+    return Monitor(monitor, source)
 
 
 AXLE_SHARES = ((0x10, 0.45), (0x20, 0.55))  # VW SPN 928: high nibble counts axles front to back
@@ -110,7 +137,9 @@ class Network:
                 {group.pgn: group for group in groups if group.ecu == name},
                 [Dtc(spn, fmi, count) for spn, fmi, count in ecu.dtcs],
                 next_dm1_s=0.1 + 0.07 * index,
+                monitors=[_monitor(profile, name, i, m) for i, m in enumerate(ecu.monitors)],
             )
+        self._diagnosing = [ecu for ecu in self.ecus.values() if ecu.monitors]
         self.transport = TransportManager({ecu.address for ecu in profile.ecus.values()})
         self.stats = NetworkStats(transport_counters=self.transport.counters)
         self._waiting: list[tuple[int, bytes, int, int, int]] = []
@@ -150,6 +179,12 @@ class Network:
                 frames.append(TimedFrame(delay, group.arbitration_id, data))
             else:
                 frames += self._send(group.pgn, data, group.source_address, GLOBAL_ADDRESS, t, group.priority)
+        for ecu in self._diagnosing:
+            if ecu.diagnose(t, state):
+                # J1939-73: a DM1 goes out on a change of DTC state too, not only every second.
+                self.stats.counters["dtc_changes"] += 1
+                ecu.next_dm1_s = t
+                self._next_dm1_s = t
         if t + 1e-9 >= self._next_dm1_s:
             frames += self._dm1(t)
         # Transport timers count in hundreds of milliseconds: every 50 ms is poll enough.
