@@ -120,9 +120,6 @@ class Scenario:
     events: tuple[Event, ...]
     source: str
 
-    def of_kind(self, *kinds: str) -> list[Event]:
-        return [event for event in self.events if event.kind in kinds]
-
     def check(self, payload_max_kg: float, bus: BusProfile) -> None:
         """Checks that need the vehicle and its bus: raises InputError naming the event's field."""
         sent = {
