@@ -83,8 +83,9 @@ class AgentConfig:
     # as mass_kg/<kind> for comparison. Without an accelerometer only the Kalman filter can follow
     # the grade, so it is used whatever this says.
     mass_filter: FilterKind = "kalman"
-    # A stop this long may have been for loading or unloading (see estimators/payload.py).
-    payload_stop_s: float = 60.0
+    # A stop this long may have been for loading or unloading (see estimators/payload.py). Short,
+    # because a stop without a change costs only a candidate filter that is dropped again.
+    payload_stop_s: float = 20.0
     # False: estimate grade jointly with mass even where VDC2 is on the bus (for comparison).
     use_accelerometer: bool = True
 

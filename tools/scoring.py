@@ -101,3 +101,78 @@ def by_name(samples: list[Sample]) -> dict[str, list[Sample]]:
     for sample in samples:
         streams.setdefault(sample.name, []).append(sample)
     return streams
+
+
+def _values(samples: list[Sample]) -> tuple[np.ndarray, np.ndarray]:
+    return _estimate_series(samples)
+
+
+def mass_error_at_excitation(
+    truth: dict[str, list[Sample]],
+    estimates: dict[str, list[Sample]],
+    marks_s: tuple[float, ...],
+    name: str = "mass_kg",
+    since_s: float = -math.inf,
+) -> list[float]:
+    """Mass error (%) of ``name`` when the agent's valid excitation, counted from ``since_s`` (simulation
+    time), first reaches each mark; NaN where it never does. Replayed streams."""
+    truth_t, truth_mass = _truth_series(truth["mass_kg"], live=False)
+    excitation_t, excitation = _values(estimates["valid_excitation_s"])
+    after = excitation_t >= since_s
+    if not after.any():
+        return [math.nan] * len(marks_s)
+    excitation_t, excitation = excitation_t[after], excitation[after] - excitation[after][0]
+    mass_t, mass = _values(estimates[name])
+    errors = []
+    for mark in marks_s:
+        reached = np.flatnonzero(excitation >= mark)
+        if reached.size == 0:
+            errors.append(math.nan)
+            continue
+        at = excitation_t[reached[0]]
+        i = min(np.searchsorted(mass_t, at), len(mass_t) - 1)
+        true = np.interp(mass_t[i], truth_t, truth_mass)
+        errors.append(100 * float(mass[i] / true - 1))
+    return errors
+
+
+def grade_rms_pct(truth: dict[str, list[Sample]], estimates: dict[str, list[Sample]]) -> float:
+    """RMS grade error (percent grade) after GRADE_WARMUP_S, replayed streams."""
+    grade_t, grade = _values(estimates["grade"])
+    truth_t, true = _truth_series(truth["grade"], live=False)
+    inside = grade_t >= grade_t[0] + GRADE_WARMUP_S
+    return 100 * float(np.sqrt(np.mean((grade[inside] - np.interp(grade_t[inside], truth_t, true)) ** 2)))
+
+
+@dataclass(frozen=True)
+class PayloadChange:
+    changed_s: float
+    moved_off_s: float
+    mass_kg: float
+
+
+def payload_changes(truth: dict[str, list[Sample]]) -> list[PayloadChange]:
+    """Each change of the true mass, with when the truck moved off again afterwards."""
+    truth_t, truth_mass = _truth_series(truth["mass_kg"], live=False)
+    speed_t, speed = _truth_series(truth["speed_mps"], live=False)
+    changes = []
+    for index in np.flatnonzero(np.diff(truth_mass)) + 1:
+        moving = np.flatnonzero((speed_t > truth_t[index]) & (speed > 0.5))
+        if moving.size:
+            changes.append(
+                PayloadChange(float(truth_t[index]), float(speed_t[moving[0]]), float(truth_mass[index]))
+            )
+    return changes
+
+
+def reacquisition_s(
+    change: PayloadChange, estimates: dict[str, list[Sample]], tolerance: float, name: str = "mass_kg"
+) -> float:
+    """Seconds of driving from moving off after ``change`` until the estimate stays within ``tolerance``
+    of the new mass to the end of the run; inf if it never does."""
+    mass_t, mass = _values(estimates[name])
+    inside = mass_t >= change.moved_off_s
+    if not inside.any():
+        return math.inf
+    error = mass[inside] / change.mass_kg - 1
+    return convergence_time(mass_t[inside], error, tolerance) + float(mass_t[inside][0] - change.moved_off_s)

@@ -27,8 +27,9 @@ from fume_agent.estimators.mass import (
 FilterKind = Literal["kalman", "rls"]
 FILTER_KINDS: tuple[FilterKind, ...] = ("kalman", "rls")
 # Residuals 0.1 s apart are correlated (the derivative is smooth over ~1 s), so the log-likelihood
-# overstates the evidence several times: e^12 is a margin no unchanged payload reached in the matrix.
-ADOPT_LOG_RATIO = 12.0
+# overstates the evidence several times. Unchanged payloads kept the candidate 2 to 6 behind;
+# a 22 % unload led by 6 within 13 s of driving (at 12 it took 90 s).
+ADOPT_LOG_RATIO = 6.0
 DECIDE_SAMPLES = 900  # 90 s of valid excitation
 
 

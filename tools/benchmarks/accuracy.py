@@ -1,132 +1,199 @@
 """Benchmark: the agent's accuracy over a matrix of vehicles × cycles × payloads × seeds, each an --afap
-recording replayed through the agent and judged against its truth stream.
+recording replayed through the agent and judged against its truth stream, plus payload changes at a stop.
 
-Per case: mass error after 60, 120 and 300 s of valid excitation (driving the estimator accepted),
-grade RMS error, C1 and C3 errors, time until the mass stays within 2 %, and the identified g. The
-table ends with the median and the worst case of each column. Floors (issue 5): mass within 2 % by
-120 s of valid excitation, grade RMS within 0.3 % grade.
+Matrix, per case: mass error after 60, 120 and 300 s of valid excitation (driving the estimator
+accepted) for the published filter (Kalman) and at 120 s for the RLS baseline, grade RMS error, C1 and
+C3 errors, time until the mass stays within 2 %, the identified g, and the same recording replayed
+without its accelerometer (grade estimated jointly with mass). Payload changes: a truck loaded to 90 %
+unloads to 10 % at a stop (and the reverse), on the VECTO regional cycle; time of driving until the
+estimate stays within 5 % of the new mass, and the error after 120 s of valid excitation since the stop.
+Each table ends with the median and the worst case of each column. Floors (issue 5): mass within 2 %
+by 120 s of valid excitation, grade RMS within 0.3 % grade, mass re-acquired within 120 s after a
+payload change.
 
-    python -m tools.benchmarks.accuracy [--quick] [--jobs 2]
+    python -m tools.benchmarks.accuracy [--quick] [--jobs 2] [--json results.json]
 """
 
 from __future__ import annotations
 
 import argparse
 import itertools
+import json
 import math
 import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
 
 from emulator.vehicles import load_vehicle
-from fume_hil.streams import read_jsonl
+from fume_hil.streams import Sample, read_jsonl
 from tools.processes import record_afap
-from tools.scoring import by_name, convergence_time
+from tools.scoring import (
+    by_name,
+    convergence_time,
+    grade_rms_pct,
+    mass_error_at_excitation,
+    payload_changes,
+    reacquisition_s,
+)
 
 VEHICLES = ("lmtv", "mrap", "class8")
-CYCLES = ("hhddt_transient", "epa_55mph", "tactical:1")
+CYCLES = ("hhddt_transient", "vecto_regional", "tactical:1")
 PAYLOAD_SHARES = (0.1, 0.5, 0.9)
 SEEDS = (1, 2, 3)
 EXCITATION_MARKS_S = (60, 120, 300)
+PAYLOAD_CYCLE = "vecto_regional"
+PAYLOAD_CHANGE_AT_S = 700.0  # the first stop after this (~730 s) is where the load changes
+PAYLOAD_SHARE_PAIRS = ((0.9, 0.1), (0.1, 0.9))
+
+Streams = dict[str, list[Sample]]
 
 
-def _case(vehicle: str, cycle: str, share: float, seed: int, folder: str) -> dict[str, float | str]:
-    payload = round(share * load_vehicle(vehicle).payload_max_kg)
-    stem = Path(folder) / f"{vehicle}-{cycle.replace(':', '')}-{payload}-{seed}"
-    log, truth_path, estimates_path = (
-        stem.with_suffix(s) for s in (".blf", ".truth.jsonl", ".estimates.jsonl")
-    )
-    record_afap(
-        log,
-        "--vehicle",
-        vehicle,
-        "--cycle",
-        cycle,
-        "--payload-kg",
-        str(payload),
-        "--seed",
-        str(seed),
-        "--truth",
-        str(truth_path),
-    )
+def _replay(log: Path, vehicle: str, estimates: Path, *extra: str) -> Streams:
     subprocess.run(
         [
-            sys.executable,
-            "-m",
-            "fume_agent.cli",
-            "replay",
-            str(log),
-            "--vehicle",
-            vehicle,
-            "--no-zenoh",
-            "--quiet",
-            "--estimates",
-            str(estimates_path),
+            *(sys.executable, "-m", "fume_agent.cli", "replay", str(log), "--vehicle", vehicle),
+            *("--no-zenoh", "--quiet", "--estimates", str(estimates), *extra),
         ],
         check=True,
         capture_output=True,
     )
-    truth, estimates = by_name(read_jsonl(truth_path)), by_name(read_jsonl(estimates_path))
-    mass_true = truth["mass_kg"][0].value
-    mass = np.array([s.value for s in estimates["mass_kg"]])
-    mass_t = np.array([s.extra["t_ref"] for s in estimates["mass_kg"]])
-    excitation = np.array([s.value for s in estimates["valid_excitation_s"]])
-    error = 100 * (mass - mass_true) / mass_true
+    return by_name(read_jsonl(estimates))
+
+
+def _record(
+    stem: Path, vehicle: str, cycle: str, payload_kg: float, seed: int, *extra: str
+) -> tuple[Path, Streams]:
+    log, truth_path = stem.with_suffix(".blf"), stem.with_suffix(".truth.jsonl")
+    record_afap(
+        log,
+        *("--vehicle", vehicle, "--cycle", cycle, "--payload-kg", f"{payload_kg:.0f}", "--seed", str(seed)),
+        *("--truth", str(truth_path), *extra),
+    )
+    return log, by_name(read_jsonl(truth_path))
+
+
+def _relative_error_pct(estimates: Streams, truth: Streams, name: str) -> float:
+    return 100 * (estimates[name][-1].value / truth[name][-1].value - 1)
+
+
+def matrix_case(vehicle: str, cycle: str, share: float, seed: int, folder: str) -> dict[str, float | str]:
+    payload = round(share * load_vehicle(vehicle).payload_max_kg)
+    stem = Path(folder) / f"{vehicle}-{cycle.replace(':', '')}-{payload}-{seed}"
+    log, truth = _record(stem, vehicle, cycle, payload, seed)
+    estimates = _replay(log, vehicle, stem.with_suffix(".estimates.jsonl"))
+    joint = _replay(log, vehicle, stem.with_suffix(".joint.jsonl"), "--no-accelerometer")
     result: dict[str, float | str] = {"case": f"{vehicle} {cycle} {payload} kg s{seed}"}
-    for mark in EXCITATION_MARKS_S:
-        reached = np.flatnonzero(excitation >= mark)
-        result[f"mass@{mark}s %"] = float(error[reached[0]]) if reached.size else math.nan
-    grade_t = np.array([s.extra["t_ref"] for s in estimates["grade"]])
-    grade = np.array([s.value for s in estimates["grade"]])
-    truth_t = np.array([s.t_sim for s in truth["grade"]])
-    inside = grade_t >= grade_t[0] + 10
-    true_grade = np.interp(grade_t[inside], truth_t, [s.value for s in truth["grade"]])
-    result["grade RMS %"] = 100 * float(np.sqrt(np.mean((grade[inside] - true_grade) ** 2)))
-    for name in ("c1_n", "c3_n_per_mps2"):
-        true = truth[name][-1].value
-        result[f"{name} %"] = 100 * (estimates[name][-1].value - true) / true
-    result["2 % after s"] = convergence_time(mass_t, error / 100, 0.02)
+    marks = mass_error_at_excitation(truth, estimates, EXCITATION_MARKS_S)
+    for mark, error in zip(EXCITATION_MARKS_S, marks, strict=True):
+        result[f"mass@{mark}s %"] = error
+    result["rls@120s %"] = mass_error_at_excitation(truth, estimates, (120,), "mass_kg/rls")[0]
+    result["grade RMS %"] = grade_rms_pct(truth, estimates)
+    result["c1 %"] = _relative_error_pct(estimates, truth, "c1_n")
+    result["c3 %"] = _relative_error_pct(estimates, truth, "c3_n_per_mps2")
+    mass_t = np.array([s.extra["t_ref"] for s in estimates["mass_kg"]])
+    mass_error = np.array([s.value for s in estimates["mass_kg"]]) / truth["mass_kg"][0].value - 1
+    result["2 % after s"] = convergence_time(mass_t, mass_error, 0.02)
     result["g m/s²"] = estimates["g_mps2"][-1].value
-    result["excitation s"] = float(excitation[-1])
+    result["excitation s"] = estimates["valid_excitation_s"][-1].value
+    result["no-acc mass@120s %"] = mass_error_at_excitation(truth, joint, (120,))[0]
+    result["no-acc grade RMS %"] = grade_rms_pct(truth, joint)
     return result
+
+
+def payload_case(vehicle: str, shares: tuple[float, float], folder: str) -> dict[str, float | str]:
+    payload_max = load_vehicle(vehicle).payload_max_kg
+    before, after = (round(share * payload_max) for share in shares)
+    stem = Path(folder) / f"{vehicle}-payload-{before}-{after}"
+    scenario = stem.with_suffix(".scenario.toml")
+    scenario.write_text(
+        f'[[events]]\nkind = "payload_change"\nat_s = {PAYLOAD_CHANGE_AT_S}\npayload_kg = {after}\n'
+    )
+    log, truth = _record(stem, vehicle, PAYLOAD_CYCLE, before, 1, "--scenario", str(scenario))
+    estimates = _replay(log, vehicle, stem.with_suffix(".estimates.jsonl"))
+    (change,) = payload_changes(truth)
+    result: dict[str, float | str] = {"case": f"{vehicle} {before} -> {after} kg at {change.changed_s:.0f} s"}
+    for label, name in (("", "mass_kg"), ("rls ", "mass_kg/rls")):
+        result[f"{label}5 % after s"] = reacquisition_s(change, estimates, 0.05, name)
+        after_stop = mass_error_at_excitation(truth, estimates, (30, 120), name, change.moved_off_s)
+        result[f"{label}@30s %"], result[f"{label}@120s %"] = after_stop
+    result["changes seen"] = estimates["payload_changes"][-1].value
+    return result
+
+
+def _run_all(
+    label: str, work: Callable[..., dict[str, float | str]], cases: list[tuple], folder: str, jobs: int
+) -> list[dict[str, float | str]]:
+    results = []
+    started = time.perf_counter()
+    with ProcessPoolExecutor(jobs) as pool:
+        futures = {pool.submit(work, *case, folder): case for case in cases}
+        for done, future in enumerate(as_completed(futures), 1):
+            try:
+                results.append(future.result())
+                name = results[-1]["case"]
+            except subprocess.CalledProcessError as err:  # one broken case must not hide the others
+                name = f"{futures[future]} FAILED: {err.stderr.decode(errors='replace').strip()[-300:]}"
+            elapsed = time.perf_counter() - started
+            print(f"  {label} [{done}/{len(cases)}] {name}  ({elapsed:.0f} s)", file=sys.stderr, flush=True)
+    return sorted(results, key=lambda r: str(r["case"]))
+
+
+def _print_table(results: list[dict[str, float | str]]) -> None:
+    if not results:
+        return
+    columns = [key for key in results[0] if key != "case"]
+    width = max(len(str(r["case"])) for r in results)
+    print(f"{'case':<{width}} " + " ".join(f"{c:>18}" for c in columns))
+    for r in results:
+        print(f"{r['case']:<{width}} " + " ".join(f"{r[c]:18.2f}" for c in columns))
+    table = np.array([[float(r[c]) for c in columns] for r in results])
+    print(f"{'median':<{width}} " + " ".join(f"{v:18.2f}" for v in np.nanmedian(table, axis=0)))
+    worst = [
+        np.nanmax(np.abs(col)) if "%" in c else np.nanmax(col)
+        for c, col in zip(columns, table.T, strict=True)
+    ]
+    print(f"{'worst |x|':<{width}} " + " ".join(f"{v:18.2f}" for v in worst))
+
+
+def _verdict(matrix: list[dict[str, float | str]], payload: list[dict[str, float | str]]) -> str:
+    mass = max(abs(float(r["mass@120s %"])) for r in matrix if not math.isnan(float(r["mass@120s %"])))
+    grade = max(float(r["grade RMS %"]) for r in matrix)
+    reacquire = max((float(r["5 % after s"]) for r in payload), default=math.nan)
+    after = max((abs(float(r["@120s %"])) for r in payload), default=math.nan)
+    return (
+        f"floors: worst mass error at 120 s of valid excitation {mass:.2f} % (floor 2 %), worst grade RMS "
+        f"{grade:.3f} % grade (floor 0.3 %), payload change re-acquired to 5 % within {reacquire:.0f} s of "
+        f"driving (floor 120 s) and {after:.2f} % off after 120 s of valid excitation"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="one seed and the middle payload only")
     parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--json", type=Path, help="also write every case's figures here")
     args = parser.parse_args(argv)
     shares, seeds = ((0.5,), (1,)) if args.quick else (PAYLOAD_SHARES, SEEDS)
-    cases = list(itertools.product(VEHICLES, CYCLES, shares, seeds))
-    results = []
-    started = time.perf_counter()
-    with tempfile.TemporaryDirectory() as folder, ProcessPoolExecutor(args.jobs) as pool:
-        futures = [pool.submit(_case, *case, folder) for case in cases]
-        for done, future in enumerate(as_completed(futures), 1):
-            results.append(future.result())
-            print(
-                f"  [{done}/{len(cases)}] {results[-1]['case']}  ({time.perf_counter() - started:.0f} s)",
-                file=sys.stderr,
-                flush=True,
-            )
-    columns = [key for key in results[0] if key != "case"]
-    results.sort(key=lambda r: str(r["case"]))
-    width = max(len(str(r["case"])) for r in results)
-    print(f"{'case':<{width}} " + " ".join(f"{c:>13}" for c in columns))
-    for r in results:
-        print(f"{r['case']:<{width}} " + " ".join(f"{r[c]:13.2f}" for c in columns))
-    table = np.array([[float(r[c]) for c in columns] for r in results])
-    print(f"{'median':<{width}} " + " ".join(f"{v:13.2f}" for v in np.nanmedian(table, axis=0)))
-    worst = [
-        np.nanmax(np.abs(col)) if "%" in c else np.nanmax(col)
-        for c, col in zip(columns, table.T, strict=True)
-    ]
-    print(f"{'worst |x|':<{width}} " + " ".join(f"{v:13.2f}" for v in worst))
+    matrix_cases = list(itertools.product(VEHICLES, CYCLES, shares, seeds))
+    payload_cases = list(
+        itertools.product(VEHICLES, PAYLOAD_SHARE_PAIRS[:1] if args.quick else PAYLOAD_SHARE_PAIRS)
+    )
+    with tempfile.TemporaryDirectory() as folder:
+        matrix = _run_all("matrix", matrix_case, matrix_cases, folder, args.jobs)
+        payload = _run_all("payload", payload_case, payload_cases, folder, args.jobs)
+    _print_table(matrix)
+    print()
+    _print_table(payload)
+    print()
+    print(_verdict(matrix, payload))
+    if args.json:
+        args.json.write_text(json.dumps({"matrix": matrix, "payload": payload}, indent=1))
     return 0
 
 
