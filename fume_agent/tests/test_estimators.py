@@ -11,6 +11,11 @@ from fume_agent.estimators.mass import (
     regressor,
     rls_update,
 )
+from fume_agent.estimators.offset import (
+    InclinometerOffset,
+    inclinometer_update,
+    offset_from_rolling_resistance,
+)
 from fume_agent.estimators.payload import PayloadAwareFilter
 from fume_agent.signals import FrictionCurve
 
@@ -135,3 +140,23 @@ def test_friction_curve_interpolates_between_whole_percent_steps():
     for r, f in zip(rpm, np.round(exact), strict=True):
         curve.add(float(r), float(f))
     assert abs(curve.at(1234.0) - (5.0 + 0.004 * 534)) < 0.15  # far finer than the 1 % reports
+
+
+def test_inclinometer_offset_converges_to_the_mounting_offset():
+    rng = np.random.default_rng(9)
+    state = InclinometerOffset()
+    for i in range(3000):  # 300 s at 10 Hz over a rolling road
+        t = 0.1 * i
+        pitch = 2.0 * math.sin(t / 40)
+        specific = G * math.sin(math.radians(pitch)) + 0.12 + rng.normal(0, 0.02)
+        state = inclinometer_update(state, t, specific, pitch + rng.normal(0, 0.05))
+    assert abs(state.offset_mps2 - 0.12) < 0.005
+
+
+def test_rolling_resistance_reference_splits_offset_from_drag():
+    crr = 0.010
+    offset, sigma = offset_from_rolling_resistance(crr * G - 0.08, 1e-6, crr, 0.0005)
+    assert abs(offset - 0.08) < 0.003 and sigma < 0.006
+    # An uncertain C1/m says little about the offset: the estimate stays near its prior of zero.
+    vague, vague_sigma = offset_from_rolling_resistance(crr * G - 0.08, 0.1**2, crr, 0.002)
+    assert abs(vague) < 0.03 and vague_sigma > sigma

@@ -7,6 +7,7 @@ C3 errors, time until the mass stays within 2 %, the identified g, and the same 
 without its accelerometer (grade estimated jointly with mass). Payload changes: a truck loaded to 90 %
 unloads to 10 % at a stop (and the reverse), on the VECTO regional cycle; time of driving until the
 estimate stays within 5 % of the new mass, and the error after 120 s of valid excitation since the stop.
+Accelerometer offsets: the estimated mounting offset, and grade and mass errors with it.
 Each table ends with the median and the worst case of each column. Floors (issue 5): mass within 2 %
 by 120 s of valid excitation, grade RMS within 0.3 % grade, mass re-acquired within 120 s after a
 payload change.
@@ -30,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bus_profiles import load_bus_profile
 from emulator.vehicles import load_vehicle
 from fume_hil.streams import Sample, read_jsonl
 from tools.processes import record_afap
@@ -50,6 +52,7 @@ EXCITATION_MARKS_S = (60, 120, 300)
 PAYLOAD_CYCLE = "vecto_regional"
 PAYLOAD_CHANGE_AT_S = 700.0  # the first stop after this (~730 s) is where the load changes
 PAYLOAD_SHARE_PAIRS = ((0.9, 0.1), (0.1, 0.9))
+OFFSETS_MPS2 = (0.1, -0.05)  # 0.6° nose up, 0.3° nose down
 
 Streams = dict[str, list[Sample]]
 
@@ -82,12 +85,14 @@ def _relative_error_pct(estimates: Streams, truth: Streams, name: str) -> float:
     return 100 * (estimates[name][-1].value / truth[name][-1].value - 1)
 
 
-def matrix_case(vehicle: str, cycle: str, share: float, seed: int, folder: str) -> dict[str, float | str]:
+def matrix_case(
+    vehicle: str, cycle: str, share: float, seed: int, folder: str, without_accelerometer: bool = True
+) -> dict[str, float | str]:
+    """Record one case and replay it (and, with ``without_accelerometer``, once more ignoring VDC2)."""
     payload = round(share * load_vehicle(vehicle).payload_max_kg)
     stem = Path(folder) / f"{vehicle}-{cycle.replace(':', '')}-{payload}-{seed}"
     log, truth = _record(stem, vehicle, cycle, payload, seed)
     estimates = _replay(log, vehicle, stem.with_suffix(".estimates.jsonl"))
-    joint = _replay(log, vehicle, stem.with_suffix(".joint.jsonl"), "--no-accelerometer")
     result: dict[str, float | str] = {"case": f"{vehicle} {cycle} {payload} kg s{seed}"}
     marks = mass_error_at_excitation(truth, estimates, EXCITATION_MARKS_S)
     for mark, error in zip(EXCITATION_MARKS_S, marks, strict=True):
@@ -101,8 +106,10 @@ def matrix_case(vehicle: str, cycle: str, share: float, seed: int, folder: str) 
     result["2 % after s"] = convergence_time(mass_t, mass_error, 0.02)
     result["g m/s²"] = estimates["g_mps2"][-1].value
     result["excitation s"] = estimates["valid_excitation_s"][-1].value
-    result["no-acc mass@120s %"] = mass_error_at_excitation(truth, joint, (120,))[0]
-    result["no-acc grade RMS %"] = grade_rms_pct(truth, joint)
+    if without_accelerometer:
+        joint = _replay(log, vehicle, stem.with_suffix(".joint.jsonl"), "--no-accelerometer")
+        result["no-acc mass@120s %"] = mass_error_at_excitation(truth, joint, (120,))[0]
+        result["no-acc grade RMS %"] = grade_rms_pct(truth, joint)
     return result
 
 
@@ -124,6 +131,24 @@ def payload_case(vehicle: str, shares: tuple[float, float], folder: str) -> dict
         result[f"{label}@30s %"], result[f"{label}@120s %"] = after_stop
     result["changes seen"] = estimates["payload_changes"][-1].value
     return result
+
+
+def offset_case(vehicle: str, offset_mps2: float, folder: str) -> dict[str, float | str]:
+    """An accelerometer reading ``offset_mps2`` high from the start, on the VECTO regional cycle."""
+    stem = Path(folder) / f"{vehicle}-offset-{offset_mps2:g}"
+    scenario = stem.with_suffix(".scenario.toml")
+    scenario.write_text(f'[[events]]\nkind = "accel_offset"\nat_s = 0\noffset_mps2 = {offset_mps2}\n')
+    payload = round(0.5 * load_vehicle(vehicle).payload_max_kg)
+    log, truth = _record(stem, vehicle, PAYLOAD_CYCLE, payload, 1, "--scenario", str(scenario))
+    estimates = _replay(log, vehicle, stem.with_suffix(".estimates.jsonl"))
+    reference = "inclinometer" if "SSI" in load_bus_profile(vehicle).messages else "tyre C_rr"
+    return {
+        "case": f"{vehicle} offset {offset_mps2:g} m/s² ({reference})",
+        "estimated m/s²": estimates["accelerometer_offset_mps2"][-1].value,
+        "grade RMS %": grade_rms_pct(truth, estimates),
+        "mass@120s %": mass_error_at_excitation(truth, estimates, (120,))[0],
+        "c1 %": _relative_error_pct(estimates, truth, "c1_n"),
+    }
 
 
 def _run_all(
@@ -184,16 +209,17 @@ def main(argv: list[str] | None = None) -> int:
     payload_cases = list(
         itertools.product(VEHICLES, PAYLOAD_SHARE_PAIRS[:1] if args.quick else PAYLOAD_SHARE_PAIRS)
     )
+    offset_cases = list(itertools.product(VEHICLES, OFFSETS_MPS2[:1] if args.quick else OFFSETS_MPS2))
     with tempfile.TemporaryDirectory() as folder:
         matrix = _run_all("matrix", matrix_case, matrix_cases, folder, args.jobs)
         payload = _run_all("payload", payload_case, payload_cases, folder, args.jobs)
-    _print_table(matrix)
-    print()
-    _print_table(payload)
-    print()
+        offsets = _run_all("offset", offset_case, offset_cases, folder, args.jobs)
+    for table in (matrix, payload, offsets):
+        _print_table(table)
+        print()
     print(_verdict(matrix, payload))
     if args.json:
-        args.json.write_text(json.dumps({"matrix": matrix, "payload": payload}, indent=1))
+        args.json.write_text(json.dumps({"matrix": matrix, "payload": payload, "offset": offsets}, indent=1))
     return 0
 
 
