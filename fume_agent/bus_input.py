@@ -2,9 +2,15 @@
 
 from __future__ import annotations
 
+import datetime
+import io
+import struct
 import threading
-from collections.abc import Iterator
+import zlib
+from collections.abc import Iterable, Iterator
+from itertools import islice
 from pathlib import Path
+from typing import BinaryIO
 
 import can
 
@@ -12,6 +18,8 @@ from fume_hil.bus import open_bus
 from fume_hil.errors import InputError
 
 READABLE_SUFFIXES = (".blf", ".asc", ".log", ".csv", ".mf4", ".trc")
+# What a damaged log makes a reader raise: the struct and zlib modules' errors are neither of the others.
+_DAMAGE = (ValueError, EOFError, IndexError, struct.error, zlib.error)
 
 
 def live_frames(spec: str | None, stop: threading.Event, poll_s: float = 0.2) -> Iterator[can.Message | None]:
@@ -34,18 +42,151 @@ def recorded_frames(path: Path) -> Iterator[can.Message]:
         raise InputError(str(path), f"unsupported bus log suffix (readable: {', '.join(READABLE_SUFFIXES)})")
     if not path.is_file():
         raise InputError(str(path), "no such recording")
+    if path.suffix.lower() == ".blf":
+        try:
+            file = path.open("rb")
+        except OSError as err:
+            raise InputError(str(path), f"cannot open recording ({err})") from None
+        try:
+            start = _blf_header(file)
+        except _DAMAGE as err:
+            file.close()
+            raise InputError(str(path), f"cannot open recording ({err})") from None
+        return _blf_frames(path, file, start)
     try:
         reader = can.LogReader(str(path))
-    except (OSError, ValueError) as err:
+    except (OSError, *_DAMAGE) as err:
         raise InputError(str(path), f"cannot open recording ({err})") from None
-    return _read_all(path, reader)
+    return _read_all(path, reader, reader)
 
 
-def _read_all(path: Path, reader: can.MessageReader) -> Iterator[can.Message]:
+def _read_all(path: Path, frames: Iterable[can.Message], reader: can.MessageReader) -> Iterator[can.Message]:
     try:
-        yield from reader
-    except (ValueError, EOFError, IndexError) as err:
+        yield from frames
+    except _DAMAGE as err:
         # A log cut short (a recorder killed mid-write) ends where its readable part ends.
         raise InputError(str(path), f"recording is damaged after the readable part ({err})") from None
     finally:
         reader.stop()
+
+
+# --- BLF ------------------------------------------------------------------------------------------
+# python-can's BLF reader costs more per frame than the agent's decoding, so the logs our recorder
+# writes (python-can's BLFWriter: log containers of classic CAN_MESSAGE objects, nanosecond ticks)
+# are read here. At the first object of any other kind the file is handed to python-can, which skips
+# the frames already read, so every BLF reads exactly as python-can reads it (tested), only faster.
+#
+# File header: "LOGG", its size (u32), ..., the start time as a SYSTEMTIME at byte 40. Then objects,
+# each followed by (size % 4) padding bytes: "LOBJ", header size (u16), header version (u16), object
+# size (u32), object type (u32), and for version 1 headers: flags (u32: the tick unit), client index
+# (u16), object version (u16), ticks since the start time (u64). A log container (an object with no
+# further header) holds the compression method (u16) at byte 16 and the packed objects from byte 32;
+# objects run on from one container into the next.
+_FILE_HEADER = struct.Struct("<4sI")
+_SYSTEMTIME = struct.Struct("<8H")  # year, month, weekday, day, hour, minute, second, millisecond
+_START_TIME_AT = 40
+_OBJECT = struct.Struct("<4sHHII")
+_LOG_CONTAINER = 10
+_CONTAINER_HEADER = 32
+_NO_COMPRESSION, _ZLIB = 0, 2
+# A CAN_MESSAGE (type 1) as python-can writes it: a 48-byte object with a version 1 header and
+# nanosecond ticks (flags 2), so the first 20 bytes are always these. Its fields from byte 24: the
+# ticks, channel (u16, from 1), flags (u8: 0x01 transmitted, 0x80 remote), DLC (u8), identifier (u32,
+# bit 31 set for 29 bits) and 8 data bytes.
+_CAN_MESSAGE_START = b"LOBJ" + struct.pack("<HHIII", 32, 1, 48, 1, 2)
+_CAN_MESSAGE = struct.Struct("<24xQHBBI8s")
+
+
+class _Damaged(Exception):
+    """The rest of the log cannot be read."""
+
+
+class _Foreign(Exception):
+    """An object this reader leaves to python-can."""
+
+
+def _blf_header(file: BinaryIO) -> float:
+    """Reads the file header, leaving ``file`` at the first object; returns the start time the ticks
+    count from (s since the epoch, UTC)."""
+    head = file.read(_START_TIME_AT + _SYSTEMTIME.size)
+    signature, size = _FILE_HEADER.unpack_from(head)
+    if signature != b"LOGG":
+        raise ValueError("not a BLF file")
+    file.seek(size)
+    year, month, _, day, hour, minute, second, millisecond = _SYSTEMTIME.unpack_from(head, _START_TIME_AT)
+    try:
+        start = datetime.datetime(
+            year, month, day, hour, minute, second, millisecond * 1000, tzinfo=datetime.UTC
+        ).timestamp()
+    except ValueError:  # no start time (zeros): the ticks are the timestamps
+        start = 0.0
+    return start
+
+
+def _blf_frames(path: Path, file: BinaryIO, start: float) -> Iterator[can.Message]:
+    count = 0
+    try:
+        with file:
+            data, offset = b"", 0
+            for unpacked in _blf_containers(file):
+                data = data[offset:] + unpacked if offset < len(data) else unpacked
+                offset, end = 0, len(data)
+                while data.startswith(_CAN_MESSAGE_START, offset) and offset + _CAN_MESSAGE.size <= end:
+                    ticks, channel, flags, dlc, can_id, payload = _CAN_MESSAGE.unpack_from(data, offset)
+                    # Positional, twice as fast as by keyword: timestamp, arbitration_id, is_extended_id,
+                    # is_remote_frame, is_error_frame, channel, dlc, data, is_fd, is_rx.
+                    yield can.Message(
+                        ticks / 1e9 + start,
+                        can_id & 0x1FFFFFFF,
+                        (can_id & 0x80000000) != 0,
+                        (flags & 0x80) != 0,
+                        False,
+                        channel - 1,
+                        dlc,
+                        payload[:dlc],
+                        False,
+                        not flags & 0x01,
+                    )
+                    count += 1
+                    offset += _CAN_MESSAGE.size
+                _check_continued(data, offset)
+            if offset < len(data):
+                raise _Damaged("the last object is cut short")
+    except _Foreign:
+        reader = can.BLFReader(str(path))
+        yield from _read_all(path, islice(reader, count, None), reader)
+    except (_Damaged, *_DAMAGE) as err:
+        raise InputError(str(path), f"recording is damaged after the readable part ({err})") from None
+
+
+def _check_continued(data: bytes, offset: int) -> None:
+    """Where the CAN messages stop: the end of the data, or an object the next container completes."""
+    if offset + _OBJECT.size > len(data):
+        return
+    signature, header_size, _, size, _ = _OBJECT.unpack_from(data, offset)
+    if signature != b"LOBJ" or header_size < _OBJECT.size or size < header_size:
+        raise _Damaged("no object where one should start")
+    if offset + size <= len(data):
+        raise _Foreign
+
+
+def _blf_containers(file: BinaryIO) -> Iterator[bytes]:
+    """The unpacked contents of each log container; a container cut short gives what it can."""
+    while head := file.read(_OBJECT.size):
+        if len(head) < _OBJECT.size:
+            raise _Damaged("an object header is cut short")
+        signature, _, _, size, kind = _OBJECT.unpack(head)
+        if signature != b"LOBJ" or size < _OBJECT.size:
+            raise _Damaged("no object where one should start")
+        if kind != _LOG_CONTAINER:
+            raise _Foreign
+        body = file.read(size - _OBJECT.size)
+        file.seek(size % 4, io.SEEK_CUR)
+        method = int.from_bytes(body[:2], "little")
+        packed = body[_CONTAINER_HEADER - _OBJECT.size :]
+        if method not in (_NO_COMPRESSION, _ZLIB):
+            raise _Foreign
+        if len(body) < size - _OBJECT.size:
+            yield packed if method == _NO_COMPRESSION else zlib.decompressobj().decompress(packed)
+            raise _Damaged("the last log container is cut short")
+        yield packed if method == _NO_COMPRESSION else zlib.decompress(packed)

@@ -11,7 +11,6 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Collection, Mapping
 from dataclasses import dataclass
-from functools import lru_cache
 from typing import NamedTuple
 
 import can
@@ -35,16 +34,25 @@ class Decoded(NamedTuple):
     values: dict[str, float | None]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class _Layout:
-    message: cantools.database.Message
+    name: str  # cantools' Message.name and .length are properties: too slow to ask per frame
+    length: int
     # name, start bit, mask, scale, offset, largest valid raw value
     signals: tuple[tuple[str, int, int, float, float, int], ...]
     wanted: bool
 
 
-# A bus carries a few hundred distinct identifiers: remember their split instead of redoing it per frame.
-_split_id = lru_cache(maxsize=4096)(split_id)
+# What an arbitration id means, worked out once (a bus carries a few hundred distinct ids): layout (None
+# for transport, network management or a group the DBC does not know), PGN, source, destination.
+_Route = tuple[_Layout | None, int, int, int]
+
+
+# Decoded's generated __new__ is a Python wrapper around tuple.__new__: the same tuple, made for less
+# (one per decoded frame).
+_make_decoded = tuple.__new__
+_MAX_ROUTES = 4096  # random identifiers (a fuzzed or foreign bus) must not grow the cache without bound
+_GOOD = frozenset({"frames", "decoded", "network_management", "tp_bam_complete", "not_wanted", "unknown_pgn"})
 
 
 class J1939Decoder:
@@ -78,42 +86,77 @@ class J1939Decoder:
                 for signal in message.signals
                 if not isinstance(wanted, Mapping) or signal.name in wanted.get(message.name, ())
             )
-            self._index[pgn] = _Layout(message, signals, wanted is None or message.name in wanted)
+            self._index[pgn] = _Layout(
+                message.name, message.length, signals, wanted is None or message.name in wanted
+            )
         self.bam = BamReceiver()
-        self.counters: Counter[str] = Counter()
+        self._routes: dict[int, _Route] = {}
+        # The per-frame outcomes are plain ints (a Counter update costs more than the rest of a
+        # frame's routing); the rare ones go to the Counter. ``counters`` merges them.
+        self._frames = 0
+        self._decoded = 0
+        self._not_wanted = 0
+        self._other: Counter[str] = Counter()
+
+    @property
+    def counters(self) -> Counter[str]:
+        """Frames by outcome (a snapshot; BAM reassembly's own counters are in ``bam.counters``)."""
+        counts = self._other.copy()
+        for reason, count in (
+            ("frames", self._frames),
+            ("decoded", self._decoded),
+            ("not_wanted", self._not_wanted),
+        ):
+            if count:
+                counts[reason] = count
+        return counts
 
     def feed(self, frame: can.Message) -> Decoded | None:
         """Decode one frame; returns ``None`` for frames that carry no application data (or are bad)."""
-        counters = self.counters
-        counters["frames"] += 1
-        if frame.is_error_frame:
-            counters["error_frames"] += 1
+        self._frames += 1
+        if frame.is_error_frame or frame.is_remote_frame or not frame.is_extended_id:
+            self._other["error_frames" if frame.is_error_frame else "not_j1939"] += 1
             return None
-        if not frame.is_extended_id or frame.is_remote_frame:
-            counters["not_j1939"] += 1
-            return None
-        fid = _split_id(frame.arbitration_id)
-        pgn = fid.pgn
-        data = bytes(frame.data)
+        route = self._routes.get(frame.arbitration_id) or self._route(frame.arbitration_id)
+        layout, pgn, source, destination = route
+        data = frame.data
+        if layout is not None and layout.wanted and len(data) == layout.length:
+            return self._unpack(layout, pgn, source, frame.timestamp, data)
+        if layout is not None:
+            return self._decode(pgn, source, frame.timestamp, data)  # counts why it is not unpacked
         if pgn == PGN_TP_CM:
-            self.bam.on_cm(fid.source, fid.destination, data, frame.timestamp)
+            self.bam.on_cm(source, destination, bytes(data), frame.timestamp)
             return None
         if pgn == PGN_TP_DT:
-            done = self.bam.on_dt(fid.source, data, frame.timestamp)
+            done = self.bam.on_dt(source, bytes(data), frame.timestamp)
             return None if done is None else self._decode(done.pgn, done.source, done.timestamp, done.data)
-        return self._decode(pgn, fid.source, frame.timestamp, data)
+        self._other["network_management" if pgn in NETWORK_MANAGEMENT else "unknown_pgn"] += 1
+        return None
 
-    def _decode(self, pgn: int, source: int, timestamp: float, data: bytes) -> Decoded | None:
+    def _route(self, arbitration_id: int) -> _Route:
+        fid = split_id(arbitration_id)
+        transport = fid.pgn in (PGN_TP_CM, PGN_TP_DT)
+        route = (None if transport else self._index.get(fid.pgn), fid.pgn, fid.source, fid.destination)
+        if len(self._routes) < _MAX_ROUTES:
+            self._routes[arbitration_id] = route
+        return route
+
+    def _decode(self, pgn: int, source: int, timestamp: float, data: bytes | bytearray) -> Decoded | None:
         layout = self._index.get(pgn)
         if layout is None:
-            self.counters["network_management" if pgn in NETWORK_MANAGEMENT else "unknown_pgn"] += 1
+            self._other["network_management" if pgn in NETWORK_MANAGEMENT else "unknown_pgn"] += 1
             return None
-        if len(data) != layout.message.length:
-            self.counters[f"bad_length_{layout.message.name}"] += 1
+        if len(data) != layout.length:
+            self._other[f"bad_length_{layout.name}"] += 1
             return None
         if not layout.wanted:
-            self.counters["not_wanted"] += 1
+            self._not_wanted += 1
             return None
+        return self._unpack(layout, pgn, source, timestamp, data)
+
+    def _unpack(
+        self, layout: _Layout, pgn: int, source: int, timestamp: float, data: bytes | bytearray
+    ) -> Decoded:
         # The layout is the DBC's as cantools loaded it; unpacking it directly is ~4x cheaper than
         # Message.decode and gives the same raw values (tested), which the J1939 ranges need anyway.
         word = int.from_bytes(data, "little")
@@ -121,16 +164,12 @@ class J1939Decoder:
         for name, start, mask, scale, offset, largest in layout.signals:
             raw = (word >> start) & mask
             values[name] = raw * scale + offset if raw <= largest else None
-        self.counters["decoded"] += 1
-        return Decoded(layout.message.name, pgn, source, timestamp, values)
+        self._decoded += 1
+        return _make_decoded(Decoded, (layout.name, pgn, source, timestamp, values))
 
     def malformed(self) -> int:
-        good = ("frames", "decoded", "network_management", "tp_bam_complete", "not_wanted")
-        counts = dict(self.counters)
-        counts.update(self.bam.counters)
-        return sum(
-            count for reason, count in counts.items() if reason not in good and reason != "unknown_pgn"
-        )
+        counts = self.report()
+        return sum(count for reason, count in counts.items() if reason not in _GOOD)
 
     def report(self) -> dict[str, int]:
         counts = dict(self.counters)

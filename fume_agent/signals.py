@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import bisect
 import math
+from collections import deque
+
+import numpy as np
 
 
 class History:
@@ -17,17 +20,19 @@ class History:
         self.times: list[float] = []
         self.values: list[float] = []
         self.out_of_order = 0
-        self._start = 0
+        self._newest = -math.inf  # times[-1] without indexing: appends are per frame
 
     def append(self, t: float, value: float) -> None:
-        if self.times and t < self.times[-1]:
+        if t < self._newest:
             self.out_of_order += 1
             return
-        self.times.append(t)
+        self._newest = t
+        times = self.times
+        times.append(t)
         self.values.append(value)
         # Trim in blocks so appends stay O(1) amortised.
-        if len(self.times) > 4096 and t - self.times[2048] > self.span_s:
-            del self.times[:2048]
+        if len(times) > 4096 and t - times[2048] > self.span_s:
+            del times[:2048]
             del self.values[:2048]
 
     def at(self, t: float) -> float | None:
@@ -65,30 +70,35 @@ class FrictionCurve:
     """
 
     def __init__(self, keep: int = 400, min_points: int = 20, min_spread_rpm: float = 300.0) -> None:
-        self.keep = keep
         self.min_points = min_points
         self.min_spread_rpm = min_spread_rpm
-        self._rpm: list[float] = []
-        self._pct: list[float] = []
-        self._coefficients: tuple[float, ...] | None = None
+        self._rpm: deque[float] = deque(maxlen=keep)
+        self._pct: deque[float] = deque(maxlen=keep)
+        # (a, b, c, lowest rpm, highest rpm) of the fit to the current points; None: no usable fit.
+        self._fit: tuple[float, float, float, float, float] | None = None
+        # Pairs arrive at 4 Hz but are read once per TVR batch: fit on reading, when the points changed.
+        self._stale = False
 
     def add(self, rpm: float, pct: float) -> None:
         self._rpm.append(rpm)
         self._pct.append(pct)
-        if len(self._rpm) > self.keep:
-            del self._rpm[0], self._pct[0]
-        if len(self._rpm) >= self.min_points and max(self._rpm) - min(self._rpm) >= self.min_spread_rpm:
-            import numpy as np
-
-            self._coefficients = tuple(np.polyfit(self._rpm, self._pct, 2))
-        else:
-            self._coefficients = None
+        self._stale = True
 
     def at(self, rpm: float) -> float:
         """Friction at ``rpm``; the mean of what was reported until the fit has enough spread."""
-        if self._coefficients is not None:
-            a, b, c = self._coefficients
-            low, high = min(self._rpm), max(self._rpm)
+        if self._stale:
+            self._refit()
+        if self._fit is not None:
+            a, b, c, low, high = self._fit
             clamped = min(max(rpm, low), high)  # no extrapolation of a quadratic
             return (a * clamped + b) * clamped + c
         return math.fsum(self._pct) / len(self._pct) if self._pct else 0.0
+
+    def _refit(self) -> None:
+        self._stale = False
+        low, high = min(self._rpm), max(self._rpm)
+        if len(self._rpm) >= self.min_points and high - low >= self.min_spread_rpm:
+            a, b, c = np.polyfit(list(self._rpm), list(self._pct), 2).tolist()
+            self._fit = (a, b, c, low, high)
+        else:
+            self._fit = None

@@ -128,18 +128,23 @@ def tvr_diff(
     # Lower band storage of the pentadiagonal matrix: row 0 diagonal, row 1 first and row 2
     # second sub-diagonal.  The tails of rows 1-2 are padding and stay zero.
     ab = np.zeros((3, y.size))
+    # D2ᵀ W D2 = Σ_j w_j v_j v_jᵀ with v_j = e_j - 2 e_{j+1} + e_{j+2}: diagonal 1 + w_i + 4 w_{i-1} + w_{i-2}
+    # (added in that order), first sub-diagonal -2 (w_i + w_{i-1}), second w_i. With w padded by two
+    # zeros either side (w_j at j + 2) each band is a sum of whole shifted copies: fewer array operations
+    # on these short windows than adding into slices, and bit for bit the same (adding a zero pad and
+    # scaling by a power of two are exact).
+    padded = np.zeros(y.size + 2)
+    w = padded[2:-2]
+    diagonal, first, second = ab[0], ab[1, :-1], ab[2, :-2]
     for k in range(1, max_iter + 1):
         d2 = s[2:] - 2.0 * s[1:-1] + s[:-2]
-        w = c / np.sqrt(d2 * d2 + e)
-        # D2ᵀ W D2 = Σ_j w_j v_j v_jᵀ with v_j = e_j - 2 e_{j+1} + e_{j+2}
-        ab[0] = 1.0
-        ab[0, :-2] += w
-        ab[0, 1:-1] += 4.0 * w
-        ab[0, 2:] += w
-        ab[1, :-1] = 0.0
-        ab[1, :-2] -= 2.0 * w
-        ab[1, 1:-1] -= 2.0 * w
-        ab[2, :-2] = w
+        np.divide(c, np.sqrt(d2 * d2 + e), out=w)
+        np.add(padded[2:], 1.0, out=diagonal)
+        diagonal += 4.0 * padded[1:-1]
+        diagonal += padded[:-2]
+        np.add(padded[2:-1], padded[1:-2], out=first)
+        first *= -2.0
+        second[:] = w
         _, s_new, info = pbsv(ab, y, lower=1)
         if info != 0:  # cannot happen for an SPD matrix; guards against a NaN sneaking in
             raise np.linalg.LinAlgError(f"banded Cholesky failed (info={info})")

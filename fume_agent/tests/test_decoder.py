@@ -78,3 +78,22 @@ def test_a_decoder_can_be_told_which_groups_and_signals_to_unpack():
     assert decoded.values == {"WheelBasedVehicleSpeed": 50.0}
     assert decoder.feed(_frame(0x0CF00400, bytes(8))) is None  # EEC1: not wanted, counted
     assert decoder.report()["not_wanted"] == 1 and decoder.malformed() == 0
+
+
+def test_a_group_is_length_checked_before_it_is_skipped_as_not_wanted():
+    decoder = J1939Decoder(wanted={"CCVS1": ("WheelBasedVehicleSpeed",)})
+    for _ in range(2):  # the second time from the identifier cache
+        assert decoder.feed(_frame(0x0CF00400, b"\x00\x01")) is None
+    assert decoder.report() == {"bad_length_EEC1": 2, "frames": 2}
+    assert decoder.malformed() == 2
+
+
+def test_the_identifier_cache_stays_bounded_and_every_frame_is_still_counted():
+    decoder = J1939Decoder()
+    data = bytes([0xFF, 0x00, 0x32, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF])
+    for k in range(10_000):  # proprietary groups 0xFF00-0xFF27 from every source: more ids than cached
+        decoder.feed(_frame(0x18FF0000 | k, bytes(8)))
+    assert len(decoder._routes) <= 4096
+    assert decoder.counters["unknown_pgn"] == 10_000
+    assert decoder.feed(_frame(0x18FEF1EE, data)).values["WheelBasedVehicleSpeed"] == 50.0
+    assert decoder.counters["frames"] == 10_001 and decoder.counters["decoded"] == 1

@@ -1,4 +1,9 @@
-from fume_agent.signals import History
+import math
+import random
+
+import numpy as np
+
+from fume_agent.signals import FrictionCurve, History
 
 
 def test_change_only_history_answers_like_the_full_one():
@@ -20,3 +25,25 @@ def test_out_of_order_samples_are_dropped_and_counted():
     history.append(0.5, 6.0)
     assert history.at(2.0) == 5.0 and history.out_of_order == 1
     assert history.mean(0.0, 2.0) == 5.0 and history.mean(3.0, 4.0) is None
+
+
+def test_friction_curve_read_between_reports_is_the_fit_to_the_latest_points():
+    def from_scratch(points, rpm):
+        points = points[-400:]
+        low, high = min(p[0] for p in points), max(p[0] for p in points)
+        if len(points) < 20 or high - low < 300.0:
+            return math.fsum(p[1] for p in points) / len(points)
+        a, b, c = np.polyfit([p[0] for p in points], [p[1] for p in points], 2)
+        clamped = min(max(rpm, low), high)
+        return (a * clamped + b) * clamped + c
+
+    rng = random.Random(3)
+    curve, points = FrictionCurve(), []
+    assert curve.at(1500.0) == 0.0
+    for k in range(1_000):
+        rpm = 900.0 + 50 * k if k < 30 else rng.uniform(700.0, 2400.0)  # the mean until 20 points
+        points.append((rpm, float(round(4.0 + 0.003 * rpm + rng.gauss(0, 0.5)))))
+        curve.add(*points[-1])
+        if k % rng.randint(1, 4) == 0:  # read as the pipeline does: sometimes, several times in a row
+            for probe in (600.0, 1234.5, 2600.0):
+                assert curve.at(probe) == from_scratch(points, probe), (k, probe)

@@ -1,15 +1,20 @@
 """Benchmark: the agent's replay throughput (decode + estimation), against baselines measured in the
 same run on the same recording: reading the log alone, and reading plus J1939 decoding.
 
-    python -m tools.benchmarks.replay_throughput [--cycle hhddt_transient] [--duration S]
+    python -m tools.benchmarks.replay_throughput [--cycle hhddt_transient] [--duration S] [--repeat N]
+
+With ``--repeat`` each figure is the best of N runs: on a shared machine other work only ever slows a
+run down, so the fastest is the closest to what the code costs.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from fume_agent.bus_input import recorded_frames
@@ -18,10 +23,12 @@ from fume_agent.pipeline import WANTED_GROUPS, Pipeline
 from tools.processes import record_afap
 
 
-def _timed(label: str, work) -> float:
-    started = time.perf_counter()
-    count = work()
-    elapsed = time.perf_counter() - started
+def _timed(label: str, work: Callable[[], int], repeat: int) -> float:
+    elapsed = math.inf
+    for _ in range(repeat):
+        started = time.perf_counter()
+        count = work()
+        elapsed = min(elapsed, time.perf_counter() - started)
     rate = count / elapsed
     print(f"  {label:<34} {count:>8} frames in {elapsed:6.2f} s = {rate:>10,.0f} frames/s", flush=True)
     return rate
@@ -31,7 +38,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cycle", default="hhddt_transient")
     parser.add_argument("--duration", type=float, default=300.0)
+    parser.add_argument("--repeat", type=int, default=1, help="report the best of N runs (default 1)")
     args = parser.parse_args(argv)
+    if args.repeat < 1:
+        parser.error("--repeat must be at least 1")
     with tempfile.TemporaryDirectory() as folder:
         log = Path(folder) / "bench.blf"
         print(f"recording {args.duration:.0f} s of {args.cycle} at --afap ...", flush=True)
@@ -56,9 +66,9 @@ def main(argv: list[str] | None = None) -> int:
             pipeline.finish()
             return decoder.counters["frames"]
 
-        read = _timed("read the log (baseline)", read_only)
-        decode = _timed("read + J1939 decode", read_and_decode)
-        agent = _timed("read + decode + estimation (agent)", full_agent)
+        read = _timed("read the log (baseline)", read_only, args.repeat)
+        decode = _timed("read + J1939 decode", read_and_decode, args.repeat)
+        agent = _timed("read + decode + estimation (agent)", full_agent, args.repeat)
         bus_rate = read_only() / args.duration
     print(
         f"agent replay: {agent:,.0f} frames/s = {agent / read:.2f} x log reading, "
