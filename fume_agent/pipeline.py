@@ -31,8 +31,11 @@ from fume_agent.estimators.mass import (
 from fume_agent.estimators.offset import (
     MOUNTING_SIGMA_MPS2,
     InclinometerOffset,
+    OrientationCheck,
     inclinometer_update,
+    misoriented,
     offset_from_rolling_resistance,
+    orientation_update,
 )
 from fume_agent.estimators.payload import FILTER_KINDS, FilterKind, PayloadAwareFilter
 from fume_agent.signals import FrictionCurve, History
@@ -116,6 +119,7 @@ class Pipeline:
         self.specific_force = History()
         self.pitch_deg = History()
         self._inclinometer = InclinometerOffset()
+        self._orientation = OrientationCheck()
         self.reference_torque_nm: float | None = None
         self.engine_inertia_kgm2 = 0.0
         self._speed_t: list[float] = []
@@ -212,7 +216,11 @@ class Pipeline:
             return True
         if self._speed_t[-1] - self._speed_t[0] < ACCELEROMETER_WAIT_S:
             return False
-        self.joint_grade = not (self.config.use_accelerometer and self.specific_force.times)
+        self._start_filters(joint_grade=not (self.config.use_accelerometer and self.specific_force.times))
+        return True
+
+    def _start_filters(self, joint_grade: bool) -> None:
+        self.joint_grade = joint_grade
         prior = parameter_prior(
             prior_mass_kg=self.config.prior_mass_kg + self.config.wheel_rotating_mass_kg,
             joint_grade=self.joint_grade,
@@ -223,7 +231,6 @@ class Pipeline:
             if self.joint_grade:
                 mass_filter.drift = JOINT_GRADE_DRIFT
             self._filters[kind] = mass_filter
-        return True
 
     def _differentiate(self) -> None:
         if not self._decide_grade_source():
@@ -261,6 +268,9 @@ class Pipeline:
         grade = math.nan if self.joint_grade else self.grade.at(t + SMOOTHING_LAG_S)
         if grade is None or not (math.isfinite(accel) and math.isfinite(speed)):
             return None
+        measured = None if self.joint_grade else self.specific_force.mean(t - 0.05, t + 0.05)
+        if measured is not None and speed > MIN_SPEED_MPS:
+            self._orientation = orientation_update(self._orientation, accel, measured)
         force = self._tractive_force(t, speed, accel)
         if force is not None and not self.joint_grade:
             # Gravity pulls on the vehicle's mass, not on the wheels' rotating mass the filter's
@@ -275,7 +285,7 @@ class Pipeline:
             and not self.braking.any_above(t - GUARD_S, t + GUARD_S, 0.5)
             and not self.shifting.any_above(t - SETTLE_S, t + GUARD_S, 0.5)
             and not self.unlocked.any_above(t - SETTLE_S, t + GUARD_S, 0.5)
-            and self._derivative_agrees(t, accel, grade)
+            and self._derivative_agrees(measured, accel, grade)
         )
         if not self.joint_grade:
             pitch = self.pitch_deg.mean(t - 0.05, t + 0.05)
@@ -293,9 +303,8 @@ class Pipeline:
         ratio = rpm * (2 * math.pi / 60) / speed
         return self.engine_inertia_kgm2 * ratio * ratio / self.config.prior_mass_kg
 
-    def _derivative_agrees(self, t: float, accel: float, grade: float) -> bool:
+    def _derivative_agrees(self, measured: float | None, accel: float, grade: float) -> bool:
         """Whether dv/dt from TVR matches the accelerometer less gravity (where there is one)."""
-        measured = self.specific_force.mean(t - 0.05, t + 0.05)
         if measured is None:
             return True
         return abs(measured - G * math.sin(math.atan(grade)) - accel) <= MAX_ACCEL_DISAGREEMENT
@@ -327,6 +336,9 @@ class Pipeline:
             self.emit(Estimate("speed_mps", vi, newest, ti))
             self.emit(Estimate("grade", gi, newest, ti, (gi - 1.96 * si, gi + 1.96 * si)))
         self._emit_parameters(float(t[-1]), estimate, offset, offset_sigma)
+        if not self.joint_grade and misoriented(self._orientation):
+            # Its readings would only mislead grade and mass: carry on as a bus without one.
+            self._start_filters(joint_grade=True)
 
     def _joint_grade(self, w: np.ndarray, estimate: PhysicalEstimate) -> tuple[np.ndarray, np.ndarray]:
         """Grade and its deviation from the joint filter's g·sin α track.
@@ -366,11 +378,14 @@ class Pipeline:
             ("c3_n_per_mps2", estimate.c3_n_per_mps2, estimate.c3_half_width),
         ):
             self.emit(Estimate(name, value, newest, t, (value - half, value + half)))
+        if self.specific_force.times:
+            flagged = misoriented(self._orientation)
+            if not self.joint_grade:
+                g, half = estimate.g_mps2, estimate.g_half_width
+                self.emit(Estimate("g_mps2", g, newest, t, (g - half, g + half)))
+                flagged = flagged or not (PLAUSIBLE_G[0] <= g + half and g - half <= PLAUSIBLE_G[1])
+            self.emit(Estimate("accelerometer_misoriented", 1.0 if flagged else 0.0, newest, t))
         if not self.joint_grade:
-            g, half = estimate.g_mps2, estimate.g_half_width
-            self.emit(Estimate("g_mps2", g, newest, t, (g - half, g + half)))
-            plausible = PLAUSIBLE_G[0] <= g + half and g - half <= PLAUSIBLE_G[1]
-            self.emit(Estimate("accelerometer_misoriented", 0.0 if plausible else 1.0, newest, t))
             half = 1.96 * offset_sigma
             self.emit(
                 Estimate("accelerometer_offset_mps2", offset, newest, t, (offset - half, offset + half))

@@ -96,9 +96,9 @@ class AgentRun:
                 "estimated with mass (no accelerometer)" if pipeline.joint_grade else "accelerometer"
             )
             line = f"mass {mass.value:.0f} kg (95 % {low:.0f}..{high:.0f}) by {pipeline.primary_filter}"
-            if "g_mps2" in latest:
+            if "g_mps2" in latest and not pipeline.joint_grade:
                 line += f", g {latest['g_mps2'].value:.2f} m/s²"
-                if latest["accelerometer_misoriented"].value:
-                    line += " (accelerometer mis-oriented?)"
+            if "accelerometer_misoriented" in latest and latest["accelerometer_misoriented"].value:
+                line += " (accelerometer mis-oriented: not used)"
             lines.append(f"{line}; grade from {grade_source}")
         return "\n".join(lines)

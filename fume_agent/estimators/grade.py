@@ -53,20 +53,21 @@ def grade_filter_update(
     p00, p01, p11 = float(state.p[0, 0]), float(state.p[0, 1]), float(state.p[1, 1])
     t_state, started = state.t, state.started
     last_accel = 0.0
-    out = np.full(times.size, np.nan)
-    out_sigma = np.full(times.size, np.nan)
+    out = [math.nan] * times.size
+    out_sigma = [math.nan] * times.size
     q_accel, q_grade, r_speed = ACCEL_NOISE**2, GRADE_RATE**2, SPEED_NOISE**2
-    for i in range(times.size):
-        ti, vi = times[i], values[i]
+    # Plain floats in the loop: it runs once per accelerometer sample (100 Hz).
+    for i, (ti, vi, speed) in enumerate(zip(times.tolist(), values.tolist(), speeds.tolist(), strict=True)):
         if ti < t_state:
             continue
-        if speeds[i]:
+        if speed:
             if not started:
                 x0, t_state, started = vi, ti, True
             else:
                 # Propagate to the speed sample's time with the last accelerometer reading, then correct.
-                dt = ti - t_state
-                x0, p00, p01, p11 = _predict(x0, x1, p00, p01, p11, last_accel, dt, q_accel, q_grade)
+                x0, p00, p01, p11 = _predict(
+                    x0, x1, p00, p01, p11, last_accel, ti - t_state, q_accel, q_grade
+                )
                 t_state = ti
                 s = p00 + r_speed
                 k0, k1 = p00 / s, p01 / s
@@ -77,14 +78,13 @@ def grade_filter_update(
         else:
             last_accel = vi
             if started:
-                dt = ti - t_state
-                x0, p00, p01, p11 = _predict(x0, x1, p00, p01, p11, vi, dt, q_accel, q_grade)
+                x0, p00, p01, p11 = _predict(x0, x1, p00, p01, p11, vi, ti - t_state, q_accel, q_grade)
                 t_state = ti
         if started:
             out[i] = math.tan(math.asin(max(-0.95, min(0.95, x1 / G))))
             out_sigma[i] = math.sqrt(p11) / G
     new_state = GradeFilterState(np.array([x0, x1]), np.array([[p00, p01], [p01, p11]]), t_state, started)
-    return times, out, out_sigma, new_state
+    return times, np.array(out), np.array(out_sigma), new_state
 
 
 def _predict(

@@ -55,3 +55,32 @@ def offset_from_rolling_resistance(
     rolling_var = (crr_sigma * G) ** 2 + max(c1_per_mass_var, 0.0)
     share = prior_var / (prior_var + rolling_var)
     return share * (crr * G - c1_per_mass), math.sqrt(share * rolling_var)
+
+
+# Orientation: an accelerometer along the direction of travel reads dv/dt plus gravity's share, so
+# regressed on the speed derivative its slope is about 1 (the road's grade is nearly uncorrelated with
+# the truck's accelerations); pitched by δ it is cos δ, sideways 0, backwards −1.
+MIN_ORIENTATION_ACCEL_MPS2 = 0.15  # only clear accelerations say anything about the slope
+ORIENTATION_SAMPLES = 300
+MIN_ORIENTATION_SLOPE = 0.5  # below: pitched more than 60°, sideways or backwards
+
+
+@dataclass(frozen=True)
+class OrientationCheck:
+    cross: float = 0.0  # Σ a·a_s
+    square: float = 0.0  # Σ a²
+    samples: int = 0
+
+
+def orientation_update(state: OrientationCheck, accel: float, specific_force: float) -> OrientationCheck:
+    """Fold in one instant's speed derivative ``accel`` and accelerometer reading (m/s²)."""
+    if abs(accel) < MIN_ORIENTATION_ACCEL_MPS2:
+        return state
+    return OrientationCheck(
+        state.cross + accel * specific_force, state.square + accel * accel, state.samples + 1
+    )
+
+
+def misoriented(state: OrientationCheck) -> bool:
+    """Whether enough clear accelerations show the accelerometer not measuring along the travel."""
+    return state.samples >= ORIENTATION_SAMPLES and state.cross < MIN_ORIENTATION_SLOPE * state.square

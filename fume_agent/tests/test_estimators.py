@@ -13,8 +13,11 @@ from fume_agent.estimators.mass import (
 )
 from fume_agent.estimators.offset import (
     InclinometerOffset,
+    OrientationCheck,
     inclinometer_update,
+    misoriented,
     offset_from_rolling_resistance,
+    orientation_update,
 )
 from fume_agent.estimators.payload import PayloadAwareFilter
 from fume_agent.signals import FrictionCurve
@@ -160,3 +163,14 @@ def test_rolling_resistance_reference_splits_offset_from_drag():
     # An uncertain C1/m says little about the offset: the estimate stays near its prior of zero.
     vague, vague_sigma = offset_from_rolling_resistance(crr * G - 0.08, 0.1**2, crr, 0.002)
     assert abs(vague) < 0.03 and vague_sigma > sigma
+
+
+def test_orientation_check_flags_a_backwards_accelerometer_only():
+    rng = np.random.default_rng(11)
+    accel = rng.normal(0, 0.5, 2000)
+    grade_part = G * 0.03 * np.sin(np.arange(2000) / 300)
+    for sign, expected in ((1.0, False), (-1.0, True)):
+        state = OrientationCheck()
+        for a, g in zip(accel, grade_part, strict=True):
+            state = orientation_update(state, float(a), sign * float(a + g) + rng.normal(0, 0.1))
+        assert misoriented(state) is expected

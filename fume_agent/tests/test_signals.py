@@ -2,6 +2,7 @@ import math
 import random
 
 import numpy as np
+import pytest
 
 from fume_agent.signals import FrictionCurve, History
 
@@ -46,4 +47,4 @@ def test_friction_curve_read_between_reports_is_the_fit_to_the_latest_points():
         curve.add(*points[-1])
         if k % rng.randint(1, 4) == 0:  # read as the pipeline does: sometimes, several times in a row
             for probe in (600.0, 1234.5, 2600.0):
-                assert curve.at(probe) == from_scratch(points, probe), (k, probe)
+                assert curve.at(probe) == pytest.approx(from_scratch(points, probe), abs=1e-9), (k, probe)
