@@ -1,7 +1,11 @@
-"""Where the agent's estimates go: zenoh, a JSON Lines file and Rerun, all through one sink."""
+"""Where the agent's estimates and advice go: zenoh, JSON Lines files and Rerun, each through one sink."""
 
 from __future__ import annotations
 
+import sys
+
+from fume_agent.economy.advisors import Advice
+from fume_agent.economy.monitor import TripSummary
 from fume_agent.pipeline import Estimate
 from fume_hil.streams import StreamPublisher
 from fume_hil.viz import RerunLog
@@ -24,3 +28,39 @@ class EstimateSink:
     def close(self) -> None:
         self.publisher.close()
         self.rerun.close()
+
+
+class AdviceSink:
+    """Advice on ``fume/<vehicle>/advice`` (the sample's name is the advice's kind, its value the
+    estimated saving in percent), into a JSON Lines file, into Rerun, and on stderr unless quiet."""
+
+    def __init__(self, publisher: StreamPublisher, rerun: RerunLog, quiet: bool) -> None:
+        self.publisher = publisher
+        self.rerun = rerun
+        self.quiet = quiet
+        self.count = 0
+
+    def __call__(self, advice: Advice) -> None:
+        self.publisher.publish(advice.kind, advice.saving_pct, advice.t, **advice.fields())
+        self.rerun.scalar(f"advice/{advice.kind}", advice.t, advice.saving_pct)
+        self.count += 1
+        if not self.quiet:
+            print(f"advice: {advice.kind}: {advice.message}", file=sys.stderr)
+
+    def summary(self, trip: TripSummary, t_sim: float) -> None:
+        """The trip summary, as the last advice sample (name ``trip_summary``)."""
+        self.publisher.publish(
+            "trip_summary",
+            trip.potential_pct,
+            t_sim,
+            message=trip.describe(),
+            distance_km=round(trip.distance_km, 4),
+            fuel_l=round(trip.fuel_l, 4),
+            l_per_100km=round(trip.per_100km(trip.fuel_l), 3),
+            modelled_l_per_100km=round(trip.per_100km(trip.modelled_l), 3),
+            best_l_per_100km=round(trip.per_100km(trip.best_l), 3),
+            savings_l={kind: round(litres, 4) for kind, litres in trip.savings_l.items()},
+        )
+
+    def close(self) -> None:
+        self.publisher.close()

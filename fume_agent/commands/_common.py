@@ -11,9 +11,11 @@ from pathlib import Path
 import can
 
 from fume_agent.decoder import J1939Decoder
+from fume_agent.economy.monitor import WANTED_GROUPS as ECONOMY_GROUPS
+from fume_agent.economy.monitor import EconomyMonitor
 from fume_agent.installations import installation
-from fume_agent.outputs import EstimateSink
-from fume_agent.pipeline import WANTED_GROUPS, Pipeline
+from fume_agent.outputs import AdviceSink, EstimateSink
+from fume_agent.pipeline import WANTED_GROUPS, Estimate, Pipeline
 from fume_hil.streams import StreamPublisher, add_zenoh_arguments, open_session_from_args
 from fume_hil.viz import RerunLog, add_rerun_arguments
 
@@ -22,6 +24,7 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--vehicle", default="lmtv", help="installation: lmtv, mrap or class8 (default lmtv)")
     parser.add_argument("--vehicle-id", help="zenoh vehicle id (default: the installation's name)")
     parser.add_argument("--estimates", type=Path, help="write estimates to a JSON Lines file")
+    parser.add_argument("--advice", type=Path, help="write fuel-economy advice to a JSON Lines file")
     parser.add_argument("--driveline-efficiency", type=float, help="override the installation's value")
     parser.add_argument("--prior-mass-kg", type=float, help="override the installation's value")
     parser.add_argument(
@@ -58,21 +61,35 @@ class AgentRun:
             StreamPublisher(args.vehicle_id, "estimate", self.session, args.estimates),
             RerunLog.from_args(args, "fume_agent", recording_id=f"{args.vehicle_id}-{run_name}"),
         )
-        self.decoder = J1939Decoder(wanted=WANTED_GROUPS)
-        self.pipeline = Pipeline(self.sink, config)
+        self.advice = AdviceSink(
+            StreamPublisher(args.vehicle_id, "advice", self.session, args.advice),
+            self.sink.rerun,
+            quiet=args.quiet,
+        )
+        self.economy = EconomyMonitor(config.driveline_efficiency, self.advice)
+        self.decoder = J1939Decoder(wanted=_merged(WANTED_GROUPS, ECONOMY_GROUPS))
+        self.pipeline = Pipeline(self._emit, config)
         self.quiet = args.quiet
 
+    def _emit(self, estimate: Estimate) -> None:
+        self.sink(estimate)
+        self.economy.on_estimate(estimate)
+
     def consume(self, frames: Iterable[can.Message | None]) -> None:
-        decoder, pipeline = self.decoder, self.pipeline
+        decoder, pipeline, economy = self.decoder, self.pipeline, self.economy
         for frame in frames:
             if frame is None:
                 continue
             group = decoder.feed(frame)
             if group is not None:
                 pipeline.on_group(group)
+                economy.on_group(group)
 
     def close(self) -> None:
         self.pipeline.finish()
+        self.trip = self.economy.finish()
+        self.advice.summary(self.trip, self.economy.last_t)
+        self.advice.close()
         self.sink.close()
         if self.session is not None:
             self.session.close()
@@ -101,4 +118,14 @@ class AgentRun:
                 if latest["accelerometer_misoriented"].value:
                     line += " (accelerometer mis-oriented?)"
             lines.append(f"{line}; grade from {grade_source}")
+        lines.append(f"advice given {self.advice.count}; {self.trip.describe()}")
         return "\n".join(lines)
+
+
+def _merged(*wanted: dict[str, tuple[str, ...]]) -> dict[str, tuple[str, ...]]:
+    """One decoder mapping with every consumer's signals of each group."""
+    merged: dict[str, set[str]] = {}
+    for mapping in wanted:
+        for group, signals in mapping.items():
+            merged.setdefault(group, set()).update(signals)
+    return {group: tuple(sorted(signals)) for group, signals in merged.items()}
