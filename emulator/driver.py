@@ -7,6 +7,11 @@ Through its view of the plant (its parameters and latest outputs, the emulation'
 driver also feels what an experienced driver of that truck feels: how hard the engine is to spin up in
 the current gear, how much of the pedal the engine's own friction takes, and how much the open torque
 converter multiplies.
+
+Told to follow fuel-economy advice (``follow``), the driver holds the trace's speed at most at the
+advised cruise speed, reaching it from above by lifting off (never by braking), and accelerates at
+most at the advised rate, which with an automatic means a lighter pedal and earlier upshifts. Given
+the same advice at the same simulation times, it drives the same.
 """
 
 from __future__ import annotations
@@ -31,6 +36,9 @@ class DriverGains:
     standstill_brake: float = 0.25
     standstill_margin: float = 1.5  # at a stop, brake this many times the converter's creep force
     brake_deadband_g: float = 0.015
+    # How fast an advised lower cruise speed is approached: less than road load and engine drag give
+    # with the pedal up at cruise, so the brakes stay off.
+    coast_decel_mps2: float = 0.3
 
 
 @dataclass(frozen=True)
@@ -59,14 +67,52 @@ class Driver:
         self.pedal = 0.0
         # A cycle that starts at rest starts with the foot on the brake: the idling converter creeps.
         self.brake = self.gains.standstill_brake if cycle.speed_at(0.0) < 0.05 else 0.0
+        self.speed_cap_mps = math.inf  # advised cruise speed
+        self.accel_limit_mps2 = math.inf  # advised acceleration
+        self._cap_now = math.inf  # the cap as it comes down toward the advised speed
+        self._reference: float | None = None
+
+    @property
+    def advised(self) -> bool:
+        return math.isfinite(self.speed_cap_mps) or math.isfinite(self.accel_limit_mps2)
+
+    def follow(self, speed_cap_mps: float | None = None, accel_limit_mps2: float | None = None) -> None:
+        """Take advice from now on: a cruise speed not to exceed, an acceleration not to exceed."""
+        if speed_cap_mps is not None:
+            self.speed_cap_mps = speed_cap_mps
+            self._cap_now = math.inf  # restarts from the speed the truck is at
+        if accel_limit_mps2 is not None:
+            self.accel_limit_mps2 = accel_limit_mps2
+
+    def _reference_speed(self, t: float, dt: float, speed: float) -> float:
+        """The speed to follow now: the trace's, under the advised cap and acceleration."""
+        trace = self.cycle.speed_at(t)
+        if not self.advised:
+            return trace
+        self._cap_now = max(
+            self.speed_cap_mps, min(self._cap_now, speed + 0.5) - self.gains.coast_decel_mps2 * dt
+        )
+        reference = min(trace, self._cap_now)
+        if self._reference is not None:
+            reference = min(reference, self._reference + self.accel_limit_mps2 * dt)
+        self._reference = reference
+        return reference
+
+    def _reference_accel(self, t: float) -> float:
+        """The acceleration the pedals prepare for, read `preview_s` ahead on the trace (capped)."""
+        ahead = self.gains.preview_s
+        later, earlier = self.cycle.speed_at(t + ahead + 0.5), self.cycle.speed_at(t + ahead - 0.5)
+        if not self.advised:
+            return later - earlier
+        return min(min(later, self._cap_now) - min(earlier, self._cap_now), self.accel_limit_mps2)
 
     def command(self, t: float, dt: float, speed: float, grade: float) -> tuple[float, float]:
         """Pedal and brake (each 0..1) for the next step, given the current speed and the road."""
         g, veh = self.gains, self.vehicle
         # The acceleration is read ahead, by the pedals' and the engine's lag; the speed is compared
         # with the trace now (aiming at the speed ahead would lead the trace by the preview time).
-        target = self.target = self.cycle.speed_at(t)
-        trace_accel = self.cycle.speed_at(t + g.preview_s + 0.5) - self.cycle.speed_at(t + g.preview_s - 0.5)
+        target = self.target = self._reference_speed(t, dt, speed)
+        trace_accel = self._reference_accel(t)
         error = target - speed
         accel_cmd = trace_accel + g.kp * error + g.ki * self._integral
         resistance = veh.c1_n + veh.c2_n_per_mps * speed + veh.c3_n_per_mps2 * speed * speed

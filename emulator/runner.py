@@ -22,6 +22,7 @@ import can
 import numpy as np
 
 from bus_profiles import BusProfile
+from emulator.advice import AdviceListener, apply_advice
 from emulator.cycles import DriveCycle
 from emulator.driver import Driver, NominalVehicle
 from emulator.faults import FaultTargets, FaultTimeline, sensor_signals
@@ -78,6 +79,7 @@ class RunSummary:
     lateness_ms: np.ndarray = field(default_factory=lambda: np.zeros(0))  # per frame, live runs
     network: NetworkStats = field(default_factory=NetworkStats)
     pending_events: tuple[str, ...] = ()  # scenario events that never began
+    advice_followed: tuple[tuple[float, str, float], ...] = ()  # (t, kind, value) as the driver took it
 
     @property
     def bus_load(self) -> float:
@@ -93,6 +95,7 @@ class RunSummary:
             "speed_rms_error_mps": self.speed_rms_error_mps,
             "fuel_used_l": self.fuel_used_l,
             "distance_m": self.distance_m,
+            "advice_followed": len(self.advice_followed),
         }
         if self.lateness_ms.size:
             p50, p99 = np.percentile(self.lateness_ms, [50, 99])
@@ -119,6 +122,8 @@ class RunSummary:
                 f"received by transport: PGN {message.pgn:#06x} from {message.source:#04x}, "
                 f"{len(message.data)} bytes: {message.data.hex()}"
             )
+        for t, kind, value in self.advice_followed:
+            lines.append(f"followed advice at {t:.1f} s: {kind} {value:g}")
         if self.pending_events:
             lines.append("scenario events that never began: " + ", ".join(self.pending_events))
         figures = self.figures(bitrate)
@@ -192,6 +197,7 @@ class Emulation:
             "wheel_force_n": s["wheel_force_n"],
             "engine_torque_nm": s["engine_torque_nm"],
             "fuel_rate_lph": s["fuel_rate_lph"],
+            "fuel_used_l": s["fuel_used_l"],
             "gear": s["gear"],
         }
 
@@ -201,6 +207,7 @@ class Emulation:
         truth: TruthSink,
         realtime: bool,
         progress: Callable[[float, float], None] | None = None,
+        advice: AdviceListener | None = None,
     ) -> RunSummary:
         settings = self.settings
         dt = settings.step_s
@@ -215,6 +222,7 @@ class Emulation:
         bitrate = settings.bus_profile.bitrate
         next_progress = 0.0
         network = self.network
+        followed: list[tuple[float, str, float]] = []
 
         # The loop makes a few short-lived tuples per frame and no reference cycles worth chasing:
         # a collector pass every 700 allocations only costs time (and live, jitter).
@@ -243,6 +251,11 @@ class Emulation:
                         outbox.queue(t, network.receive(arbitration_id, data, t, self.state))
                     outbox.send_due(t)
                 if t >= next_truth - 1e-9:
+                    if advice is not None:
+                        for sample in advice.drain():
+                            taken = apply_advice(self.driver, sample)
+                            if taken is not None:
+                                followed.append((t, *taken))
                     truth.publish(t, self.truth())
                     if faults is not None:
                         for name, value, extra in faults.truth():
@@ -291,6 +304,7 @@ class Emulation:
             speed_rms_error_mps=math.sqrt(speed_error_sq / max(step, 1)),
             lateness_ms=np.asarray(outbox.lateness_ms, dtype=float),
             network=network.stats,
+            advice_followed=tuple(followed),
             pending_events=tuple(
                 f"{event.name} ({event.kind})" for event in (self.faults.pending() if self.faults else ())
             ),

@@ -36,6 +36,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--summary-json", type=Path, help="write the run's figures (frames, load, lateness) as JSON"
     )
+    parser.add_argument(
+        "--follow-advice",
+        action="store_true",
+        help="the driver follows the agent's fuel-economy advice from fume/<vehicle>/advice "
+        "(advised cruise speed as a cap, advised acceleration as a limit); needs zenoh and a live run, "
+        "and since zenoh peers do not forward between each other, a --zenoh-listen endpoint (or a router)",
+    )
     add_zenoh_arguments(parser)
     add_rerun_arguments(parser)
     parser.set_defaults(func=run)
@@ -48,12 +55,15 @@ def _check(args: argparse.Namespace) -> None:
         )
     if args.payload_kg < 0:
         raise InputError("--payload-kg", f"{args.payload_kg} is negative")
+    if args.follow_advice and (args.afap or args.no_zenoh):
+        raise InputError("--follow-advice", "needs a live run with zenoh (not --afap or --no-zenoh)")
     if args.duration is not None and args.duration <= 0:
         raise InputError("--duration", f"{args.duration} is not positive")
 
 
 def run(args: argparse.Namespace) -> int:
     from bus_profiles import load_bus_profile
+    from emulator.advice import AdviceListener
     from emulator.cycles import load_cycle
     from emulator.plant import open_plant
     from emulator.runner import Emulation, RunSettings
@@ -107,6 +117,7 @@ def run(args: argparse.Namespace) -> int:
         RerunLog.from_args(args, "fume_emulator", recording_id=f"{vehicle_id}-{args.seed}"),
         wall_clock=not args.afap,
     )
+    advice = AdviceListener(session, vehicle_id) if args.follow_advice and session is not None else None
     signal.signal(signal.SIGTERM, _raise_interrupt)
     if not args.quiet:
         where = f"log {args.record}" if args.afap else f"bus {args.bus or default_spec()}"
@@ -119,10 +130,12 @@ def run(args: argparse.Namespace) -> int:
         with plant:
             emulation = Emulation(settings, plant)
             progress = None if args.quiet or not args.afap else _progress
-            summary = emulation.run(frames, truth, realtime=not args.afap, progress=progress)
+            summary = emulation.run(frames, truth, realtime=not args.afap, progress=progress, advice=advice)
     finally:
         frames.close()
         truth.close()
+        if advice is not None:
+            advice.close()
         if session is not None:
             session.close()
     if not args.quiet:
