@@ -157,7 +157,8 @@ class CruiseSpeedAdvisor:
         target, now, saving = self._evaluated[2:]
         # Half the threshold keeps advice already given, so that it does not flicker at the margin.
         threshold = CRUISE_MIN_SAVING * (0.5 if self.recommended_mps is not None else 1.0)
-        if not math.isfinite(saving) or saving < threshold * now:
+        # A modelled consumption of nothing (downhill, overrun) leaves nothing to save.
+        if not (math.isfinite(saving) and now > 0) or saving < threshold * now:
             self.recommended_mps = None
             return []
         # The driver is above the advice: this second's distance could have been driven for less.
@@ -201,7 +202,7 @@ class GearAdvisor:
         if best is None or best.gear == tick.gear:
             return []
         saving = current - best.fuel_lph
-        if saving < GEAR_MIN_SAVING * current:
+        if current <= 0 or saving < GEAR_MIN_SAVING * current:
             return []
         self.trip_saving_l += saving / 3600.0
         if tick.t - self.last_sent < GEAR_REPEAT_S:

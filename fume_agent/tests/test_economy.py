@@ -103,6 +103,15 @@ def test_cruise_advice_lowers_speed_within_tolerance_and_says_what_it_saves():
     assert advice[0].saving_pct > 2.0
 
 
+def test_no_advice_where_the_model_needs_no_fuel_to_cruise():
+    # Early estimates can make road load vanish (here a truck that glides): nothing to save, no crash.
+    vehicle = model()
+    vehicle.road = RoadLoad(10_000.0, -5000.0, 0.0, 0.0)
+    advisor, gears = CruiseSpeedAdvisor(), GearAdvisor()
+    assert not [a for t in range(40) for a in advisor.update(tick(float(t), 88 / 3.6), vehicle)]
+    assert not [a for t in range(40) for a in gears.update(tick(float(t), 88 / 3.6, torque_nm=1.0), vehicle)]
+
+
 def test_cruise_advice_does_not_ratchet_down_when_followed():
     vehicle = model()
     advisor = CruiseSpeedAdvisor()
