@@ -22,7 +22,11 @@ class EstimateSink:
         if estimate.ci95 is not None:
             extra["ci95"] = list(estimate.ci95)
         self.publisher.publish(estimate.name, estimate.value, estimate.t_sim, **extra)
-        self.rerun.scalar(f"estimate/{estimate.name}", estimate.t_ref, estimate.value)
+        entity = f"estimate/{estimate.name}"
+        self.rerun.scalar(entity, estimate.t_ref, estimate.value)
+        if estimate.ci95 is not None:  # the band as two series: the dashboard draws them beside the value
+            self.rerun.scalar(f"{entity}/ci95/low", estimate.t_ref, estimate.ci95[0])
+            self.rerun.scalar(f"{entity}/ci95/high", estimate.t_ref, estimate.ci95[1])
         self.latest[estimate.name] = estimate
 
     def close(self) -> None:

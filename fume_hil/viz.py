@@ -1,8 +1,10 @@
 """The Rerun contract every program shares, and batched (columnar) logging of time series.
 
 ``--rerun-save FILE`` records offscreen, ``--rerun-connect [ADDR]`` streams to a running viewer,
-``--rerun-serve`` hosts a web viewer on loopback; none of them means no Rerun at all. Scalars are
-buffered per entity and sent as columns, so logging stays cheap at bus rates. Everything goes on one
+``--rerun-serve`` hosts a web viewer on loopback; none of them means no Rerun at all. Every recording
+gets the dashboard's blueprint (``fume_hil.dashboard``). Scalars are buffered per entity and sent as
+columns, so logging stays cheap at bus rates; a viewer watching live gets them at least every
+``FLUSH_AFTER_S``. Everything goes on one
 ``time`` timeline: wall-clock timestamps in a live run (so the emulator's and the agent's recordings
 line up), simulation seconds in a run from a log.
 """
@@ -10,6 +12,7 @@ line up), simulation seconds in a run from a log.
 from __future__ import annotations
 
 import argparse
+import time
 from collections import defaultdict
 from pathlib import Path
 
@@ -17,6 +20,7 @@ import numpy as np
 
 TIMELINE = "time"
 FLUSH_EVERY = 512
+FLUSH_AFTER_S = 0.5  # of wall time: a live viewer lags no more than this
 EPOCH_THRESHOLD_S = 1e9  # times beyond this are wall-clock epochs (a live run), else simulation seconds
 
 
@@ -30,6 +34,12 @@ def add_rerun_arguments(parser: argparse.ArgumentParser) -> None:
         "--rerun-connect", nargs="?", const="", metavar="ADDR", help="stream to a running Rerun viewer"
     )
     mode.add_argument("--rerun-serve", action="store_true", help="serve a web viewer on loopback")
+    group.add_argument(
+        "--rerun-web-port", type=int, default=9090, help="the served web viewer's port (default 9090)"
+    )
+    group.add_argument(
+        "--rerun-grpc-port", type=int, default=9876, help="the served recording's gRPC port (default 9876)"
+    )
 
 
 class RerunLog:
@@ -39,24 +49,36 @@ class RerunLog:
         self._recording = recording
         self._times: defaultdict[str, list[float]] = defaultdict(list)
         self._values: defaultdict[str, list[float]] = defaultdict(list)
+        self._flushed_at = time.monotonic()
+        self.viewer_url: str | None = None
 
     @classmethod
     def from_args(
-        cls, args: argparse.Namespace, application_id: str, recording_id: str | None = None
+        cls,
+        args: argparse.Namespace,
+        application_id: str,
+        recording_id: str | None = None,
+        blueprint: object | None = None,
     ) -> RerunLog:
+        """``blueprint`` replaces the default dashboard (``fume_hil.dashboard.blueprint()``)."""
         if not (args.rerun_save or args.rerun_connect is not None or args.rerun_serve):
             return cls(None)
         import rerun as rr
 
+        from fume_hil.dashboard import blueprint as dashboard
+
         recording = rr.RecordingStream(application_id, recording_id=recording_id)
+        log = cls(recording)
         if args.rerun_save:
             recording.save(str(args.rerun_save))
         elif args.rerun_connect is not None:
             recording.connect_grpc(args.rerun_connect or None)
         else:
-            url = recording.serve_grpc()
-            rr.serve_web_viewer(open_browser=False, connect_to=url)
-        return cls(recording)
+            url = recording.serve_grpc(grpc_port=args.rerun_grpc_port)
+            rr.serve_web_viewer(web_port=args.rerun_web_port, open_browser=False, connect_to=url)
+            log.viewer_url = f"http://127.0.0.1:{args.rerun_web_port}/?url={url}"
+        recording.send_blueprint(blueprint if blueprint is not None else dashboard())
+        return log
 
     @property
     def enabled(self) -> bool:
@@ -70,21 +92,31 @@ class RerunLog:
         self._values[entity].append(value)
         if len(times) >= FLUSH_EVERY:
             self._flush_entity(entity)
+        elif (now := time.monotonic()) - self._flushed_at > FLUSH_AFTER_S:
+            self._flushed_at = now
+            self.flush()
+
+    def points(self, entity: str, times: np.ndarray, positions: np.ndarray, colors: np.ndarray) -> None:
+        """One 2D point per time (``positions`` n×2, ``colors`` n×3 or n×4 uint8), sent as columns."""
+        if self._recording is None or len(times) == 0:
+            return
+        import rerun as rr
+
+        rr.send_columns(
+            entity,
+            indexes=[_time_column(np.asarray(times))],
+            columns=rr.Points2D.columns(positions=positions, colors=colors),
+            recording=self._recording,
+        )
 
     def _flush_entity(self, entity: str) -> None:
         import rerun as rr
 
         times, values = self._times.pop(entity, []), self._values.pop(entity, [])
         if times:
-            stamps = np.asarray(times)
-            column = (
-                rr.TimeColumn(TIMELINE, timestamp=stamps)
-                if stamps[0] > EPOCH_THRESHOLD_S
-                else rr.TimeColumn(TIMELINE, duration=stamps)
-            )
             rr.send_columns(
                 entity,
-                indexes=[column],
+                indexes=[_time_column(np.asarray(times))],
                 columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)),
                 recording=self._recording,
             )
@@ -100,3 +132,11 @@ class RerunLog:
         self._recording.flush()
         self._recording.disconnect()
         self._recording = None
+
+
+def _time_column(stamps: np.ndarray) -> object:
+    import rerun as rr
+
+    if stamps[0] > EPOCH_THRESHOLD_S:
+        return rr.TimeColumn(TIMELINE, timestamp=stamps)
+    return rr.TimeColumn(TIMELINE, duration=stamps)

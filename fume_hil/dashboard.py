@@ -1,0 +1,103 @@
+"""The dashboard every program that opens Rerun sends: one tab per topic, one plot per quantity.
+
+The paths are the ones the programs log: ``truth/<name>`` (the emulator), ``estimate/<name>`` with its
+95 % band as ``estimate/<name>/ci95/low`` and ``.../high`` (the agent), ``health/<name>``,
+``advice/<kind>``, and from ``fume dashboard`` the decoded bus as ``bus/<group>/<signal>``, the bus's own
+figures under ``bus/stats/`` and the engine's operating points as ``engine/operating_point``. A plot whose
+entities a recording lacks stays empty, so the emulator's, the agent's and a recording's dashboards are
+one layout and their ``.rrd`` files open side by side.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import rerun as rr
+import rerun.blueprint as rrb
+
+from fume_hil.viz import TIMELINE
+
+OPERATING_POINT = "engine/operating_point"
+BUS_STATS = "bus/stats"
+ECONOMY = "economy"
+# The agent's advice kinds (fume_agent/economy/advisors.py): drawn as points, one per piece of advice.
+ADVICE_KINDS = ("cruise_speed", "gear", "idle", "harsh_acceleration", "harsh_braking")
+
+
+def _plot(name: str, *paths: str) -> rrb.TimeSeriesView:
+    """A time series plot of these entity paths (``/**`` globs allowed)."""
+    return rrb.TimeSeriesView(name=name, origin="/", contents=[f"+ /{path}" for path in paths])
+
+
+def _estimated(name: str, title: str) -> rrb.TimeSeriesView:
+    """An estimate with its 95 % band (and any variant below it, such as ``mass_kg/rls``) against truth."""
+    return _plot(title, f"truth/{name}", f"estimate/{name}/**")
+
+
+def _whole_history() -> rrb.VisibleTimeRange:
+    return rrb.VisibleTimeRange(
+        TIMELINE, start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.cursor_relative()
+    )
+
+
+def blueprint(bus_groups: Sequence[str] = ()) -> rrb.Blueprint:
+    """The layout; ``bus_groups`` adds a plot per decoded group (``fume dashboard`` passes the DBC's)."""
+    driving = rrb.Grid(
+        _plot("speed (m/s)", "truth/speed_mps", "estimate/speed_mps"),
+        _plot(
+            "acceleration (m/s²): measured, TVR, true",
+            "bus/VDC2/LongitudinalAcceleration",
+            "estimate/accel_mps2",
+            "truth/accel_mps2",
+        ),
+        _estimated("grade", "grade: estimated vs true"),
+        _plot("gear", "truth/gear", "bus/ETC2/TransCurrentGear", "bus/ETC2/TransSelectedGear"),
+        name="driving",
+    )
+    road_load = rrb.Grid(
+        _estimated("mass_kg", "mass (kg) with 95 % band"),
+        _estimated("c1_n", "C1 (N)"),
+        _estimated("c2_n_per_mps", "C2 (N/(m/s))"),
+        _estimated("c3_n_per_mps2", "C3 (N/(m/s)²)"),
+        _plot("tractive force (N)", "truth/wheel_force_n"),
+        _plot(
+            "accelerometer: g, offset",
+            "estimate/g_mps2/**",
+            "estimate/accelerometer_offset_mps2/**",
+            "estimate/accelerometer_misoriented",
+        ),
+        name="mass & resistance",
+    )
+    fuel = rrb.Grid(
+        _plot("fuel rate (L/h)", "truth/fuel_rate_lph", "bus/LFE1/EngineFuelRate"),
+        _plot("fuel economy (L/100 km)", f"{ECONOMY}/**"),
+        _plot("fuel used (L)", "truth/fuel_used_l"),
+        rrb.Spatial2DView(
+            name="operating points (rpm, N·m), coloured by BSFC",
+            origin=f"/{OPERATING_POINT}",
+            time_ranges=_whole_history(),
+        ),
+        rrb.TimeSeriesView(
+            name="advice (estimated saving, %)",
+            origin="/advice",
+            overrides={f"/advice/{kind}": rr.SeriesPoints() for kind in ADVICE_KINDS},
+        ),
+        name="fuel & advice",
+    )
+    health = rrb.Grid(
+        _plot("health residuals and alarms", "health/**"),
+        _plot("faults (true)", "truth/fault/**"),
+        _plot("coolant (°C)", "bus/ET1/EngineCoolantTemperature"),
+        _plot("oil pressure (kPa)", "bus/EFL_P1/EngineOilPressure1"),
+        name="health",
+    )
+    bus = rrb.Grid(
+        _plot("bus load (%)", "truth/bus_load_pct", f"{BUS_STATS}/load_pct"),
+        _plot("schedule lateness p99 (ms)", "truth/schedule_lateness_p99_ms"),
+        _plot("frames/s", f"{BUS_STATS}/frames_per_s/**"),
+        name="bus",
+    )
+    tabs = [driving, road_load, fuel, health, bus]
+    if bus_groups:
+        tabs.append(rrb.Grid(*(_plot(group, f"bus/{group}/**") for group in bus_groups), name="signals"))
+    return rrb.Blueprint(rrb.Tabs(*tabs), collapse_panels=True)
