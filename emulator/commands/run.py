@@ -6,11 +6,16 @@ import argparse
 import json
 import signal
 import sys
+import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from fume_hil.errors import InputError
 from fume_hil.streams import StreamPublisher, add_zenoh_arguments, open_session_from_args
 from fume_hil.viz import RerunLog, add_rerun_arguments
+
+if TYPE_CHECKING:
+    from emulator.runner import RunSettings
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -118,6 +123,7 @@ def run(args: argparse.Namespace) -> int:
         wall_clock=not args.afap,
     )
     advice = AdviceListener(session, vehicle_id) if args.follow_advice and session is not None else None
+    run_info = _serve_run_info(session, vehicle_id, args, settings) if session is not None else None
     signal.signal(signal.SIGTERM, _raise_interrupt)
     if not args.quiet:
         where = f"log {args.record}" if args.afap else f"bus {args.bus or default_spec()}"
@@ -136,6 +142,8 @@ def run(args: argparse.Namespace) -> int:
         truth.close()
         if advice is not None:
             advice.close()
+        if run_info is not None:
+            run_info.undeclare()
         if session is not None:
             session.close()
     if not args.quiet:
@@ -143,6 +151,28 @@ def run(args: argparse.Namespace) -> int:
     if args.summary_json:
         args.summary_json.write_text(json.dumps(summary.figures(bus_profile.bitrate), indent=1))
     return 0
+
+
+def _serve_run_info(session: Any, vehicle_id: str, args: argparse.Namespace, settings: RunSettings) -> Any:
+    """Answers ``fume/<vehicle>/run_info`` with what this run is (for ``fume record``'s metadata)."""
+    info = json.dumps(
+        {
+            "vehicle": settings.vehicle.id,
+            "vehicle_id": vehicle_id,
+            "cycle": settings.cycle.name,
+            "route": args.route,
+            "seed": args.seed,
+            "payload_kg": args.payload_kg,
+            "bus_profile": args.bus_profile or settings.vehicle.id,
+            "bitrate": settings.bus_profile.bitrate,
+            "plant": args.plant,
+            "scenario": args.scenario,
+            "duration_s": args.duration,
+            "started_unix": time.time(),
+        }
+    )
+    key = f"fume/{vehicle_id}/run_info"
+    return session.declare_queryable(key, lambda query: query.reply(key, info))
 
 
 def _raise_interrupt(signum: int, frame: object) -> None:

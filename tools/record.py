@@ -1,0 +1,220 @@
+"""``fume record``: capture a run into a folder: the bus log (listen-only), the truth, estimate, health and
+advice streams from zenoh as JSON Lines, and ``metadata.json`` (vehicle, cycle and seed as the emulator
+reports them, bus, start and end, versions).
+
+Every file is written under a temporary name and renamed into place when the recording stops (at
+``--duration``, SIGINT or SIGTERM), so a folder never holds a half-written file under its final name.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import datetime
+import importlib.metadata
+import importlib.util
+import json
+import platform
+import signal
+import sys
+import threading
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import can
+
+from fume_hil.errors import InputError
+from fume_hil.streams import AtomicTextFile, Sample, add_zenoh_arguments, open_session_from_args
+
+FORMATS = ("blf", "asc", "log", "mf4")
+STREAM_FILES = {
+    "truth": "truth.jsonl",
+    "estimate": "estimates.jsonl",
+    "health": "health.jsonl",
+    "advice": "advice.jsonl",
+}
+METADATA = "metadata.json"
+RUN_INFO_KEY = "fume/{vehicle}/run_info"  # the emulator's queryable: its vehicle, cycle, seed, ...
+RUN_INFO_RETRY_S = 1.0
+VERSIONED = ("python-can", "cantools", "eclipse-zenoh", "rerun-sdk", "fume-hil")
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "record", help="capture a run: bus log, zenoh streams, metadata", description=__doc__
+    )
+    parser.add_argument("--out", type=Path, required=True, help="folder to write the recording into")
+    parser.add_argument("--bus", help="bus spec (default: socketcan:vcan0 if present, else udp_multicast)")
+    parser.add_argument("--format", choices=FORMATS, default="blf", help="bus log format (default blf)")
+    parser.add_argument("--vehicle-id", default="*", help="record this vehicle's streams (default: all)")
+    parser.add_argument("--duration", type=float, help="stop after this many seconds (default: at SIGINT)")
+    parser.add_argument("--quiet", action="store_true")
+    add_zenoh_arguments(parser)
+    parser.set_defaults(func=run)
+
+
+def bus_log_of(folder: Path) -> Path:
+    """The bus log inside a recording folder (as ``metadata.json`` names it, else the one ``bus.*``)."""
+    metadata = folder / METADATA
+    if metadata.is_file():
+        try:
+            return folder / json.loads(metadata.read_text())["bus_log"]
+        except (ValueError, KeyError, TypeError) as err:
+            raise InputError(str(metadata), f"no bus_log field ({err})") from None
+    logs = sorted(path for path in folder.glob("bus.*") if path.suffix.lstrip(".") in FORMATS)
+    if len(logs) != 1:
+        names = "|".join(FORMATS)
+        raise InputError(str(folder), f"expected one bus.<{names}> in the folder, found {len(logs)}")
+    return logs[0]
+
+
+class _Streams:
+    """Zenoh samples into one JSON Lines file per kind, each opened when its first sample arrives."""
+
+    def __init__(self, folder: Path) -> None:
+        self._folder = folder
+        self._lock = threading.Lock()
+        self._files: dict[str, AtomicTextFile] = {}
+        self.counts: Counter[str] = Counter()
+        self.vehicles: set[str] = set()
+        self.malformed = 0
+
+    def receive(self, zsample: Any) -> None:
+        parts = str(zsample.key_expr).split("/")
+        kind = parts[2] if len(parts) > 2 else ""
+        line = zsample.payload.to_string()
+        if kind not in STREAM_FILES:
+            return  # run_info replies and anything else under fume/<vehicle>/ are not streams
+        try:
+            Sample.from_json(line)
+        except (ValueError, KeyError, TypeError):
+            with self._lock:
+                self.malformed += 1
+            return
+        with self._lock:
+            file = self._files.get(kind)
+            if file is None:
+                file = self._files[kind] = AtomicTextFile(self._folder / STREAM_FILES[kind])
+            file.write_line(line)
+            self.counts[kind] += 1
+            self.vehicles.add(parts[1])
+
+    def close(self) -> None:
+        with self._lock:
+            for file in self._files.values():
+                file.close()
+
+
+class _RunInfo:
+    """Asks the emulator for its run's description until one answers."""
+
+    def __init__(self, session: Any, vehicle_id: str) -> None:
+        self._session = session
+        self._selector = RUN_INFO_KEY.format(vehicle=vehicle_id)
+        self._asked_at = -float("inf")
+        self.info: dict[str, Any] | None = None
+
+    def poll(self) -> None:
+        if self._session is None or self.info is not None:
+            return
+        if time.monotonic() - self._asked_at >= RUN_INFO_RETRY_S:
+            self._asked_at = time.monotonic()
+            self._session.get(self._selector, self._reply)
+
+    def _reply(self, reply: Any) -> None:
+        if reply.ok is None:
+            return
+        with contextlib.suppress(ValueError):  # an answer that is not JSON leaves the run undescribed
+            self.info = json.loads(reply.ok.payload.to_string())
+
+
+def _versions() -> dict[str, str]:
+    versions = {"python": platform.python_version()}
+    for package in VERSIONED:
+        try:
+            versions[package] = importlib.metadata.version(package)
+        except importlib.metadata.PackageNotFoundError:
+            versions[package] = "not installed"
+    return versions
+
+
+def _check(args: argparse.Namespace) -> None:
+    if args.duration is not None and args.duration <= 0:
+        raise InputError("--duration", f"{args.duration} is not positive")
+    if args.format == "mf4" and importlib.util.find_spec("asammdf") is None:
+        raise InputError("--format mf4", "python-can writes MF4 only with asammdf installed")
+    if args.out.exists() and not args.out.is_dir():
+        raise InputError(str(args.out), "exists and is not a folder")
+
+
+def run(args: argparse.Namespace) -> int:
+    from fume_hil.bus import default_spec, open_bus
+
+    _check(args)
+    spec = args.bus or default_spec()
+    bus = open_bus(spec)
+    stop = threading.Event()
+
+    def request_stop(signum: int, frame: object) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGTERM, request_stop)
+    signal.signal(signal.SIGINT, request_stop)
+    args.out.mkdir(parents=True, exist_ok=True)
+    log_path = args.out / f"bus.{args.format}"
+    partial = args.out / f"bus.part.{args.format}"  # python-can picks the writer by the last suffix
+    streams = _Streams(args.out)
+    session = subscriber = None
+    frames = 0
+    started = time.time()
+    try:
+        session = open_session_from_args(args)
+        if session is not None:
+            subscriber = session.declare_subscriber(f"fume/{args.vehicle_id}/**", streams.receive)
+        run_info = _RunInfo(session, args.vehicle_id)
+        writer = can.Logger(str(partial))
+        if not args.quiet:
+            print(f"recording {spec} into {args.out}/ (SIGINT to stop)", file=sys.stderr, flush=True)
+        deadline = None if args.duration is None else time.monotonic() + args.duration
+        try:
+            while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
+                run_info.poll()
+                frame = bus.recv(timeout=0.2)
+                if frame is not None:
+                    writer.on_message_received(frame)
+                    frames += 1
+        finally:
+            writer.stop()
+            partial.replace(log_path)
+    finally:
+        bus.shutdown()
+        if subscriber is not None:
+            subscriber.undeclare()
+        if session is not None:
+            session.close()
+        streams.close()
+    ended = time.time()
+    metadata = {
+        "vehicle_id": args.vehicle_id,
+        "vehicles_heard": sorted(streams.vehicles),
+        "run": run_info.info,  # vehicle, cycle, seed, ... from the emulator; null if none answered
+        "bus": spec,
+        "bus_log": log_path.name,
+        "frames": frames,
+        "streams": {STREAM_FILES[kind]: count for kind, count in sorted(streams.counts.items())},
+        "malformed_samples": streams.malformed,
+        "started": datetime.datetime.fromtimestamp(started, datetime.UTC).isoformat(),
+        "started_unix": started,
+        "duration_s": round(ended - started, 3),
+        "versions": _versions(),
+    }
+    file = AtomicTextFile(args.out / METADATA)
+    file.write_line(json.dumps(metadata, indent=1))
+    file.close()
+    if not args.quiet:
+        counts = ", ".join(f"{count} {name}" for name, count in metadata["streams"].items()) or "no streams"
+        took = ended - started
+        print(f"recorded {frames} frames into {log_path} in {took:.1f} s; {counts}", file=sys.stderr)
+    return 0
