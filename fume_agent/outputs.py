@@ -31,7 +31,7 @@ class EstimateSink:
 
     def close(self) -> None:
         self.publisher.close()
-        self.rerun.close()
+        self.rerun.flush()
 
 
 class AdviceSink:

@@ -24,14 +24,27 @@ ECONOMY = "economy"
 ADVICE_KINDS = ("cruise_speed", "gear", "idle", "harsh_acceleration", "harsh_braking")
 
 
-def _plot(name: str, *paths: str) -> rrb.TimeSeriesView:
-    """A time series plot of these entity paths (``/**`` globs allowed)."""
-    return rrb.TimeSeriesView(name=name, origin="/", contents=[f"+ /{path}" for path in paths])
+def _plot(name: str, *series: str | tuple[str, str]) -> rrb.TimeSeriesView:
+    """A time series plot of entity paths (``/**`` globs allowed), each optionally with its legend label."""
+    paths = [entry if isinstance(entry, str) else entry[0] for entry in series]
+    labels = {
+        f"/{entry[0]}": rr.SeriesLines(names=entry[1]) for entry in series if not isinstance(entry, str)
+    }
+    return rrb.TimeSeriesView(
+        name=name, origin="/", contents=[f"+ /{path}" for path in paths], overrides=labels or None
+    )
 
 
 def _estimated(name: str, title: str) -> rrb.TimeSeriesView:
     """An estimate with its 95 % band (and any variant below it, such as ``mass_kg/rls``) against truth."""
-    return _plot(title, f"truth/{name}", f"estimate/{name}/**")
+    return _plot(
+        title,
+        (f"truth/{name}", "true"),
+        (f"estimate/{name}", "estimated"),
+        (f"estimate/{name}/ci95/low", "95 % low"),
+        (f"estimate/{name}/ci95/high", "95 % high"),
+        f"estimate/{name}/**",
+    )
 
 
 def _whole_history() -> rrb.VisibleTimeRange:
@@ -43,15 +56,20 @@ def _whole_history() -> rrb.VisibleTimeRange:
 def blueprint(bus_groups: Sequence[str] = ()) -> rrb.Blueprint:
     """The layout; ``bus_groups`` adds a plot per decoded group (``fume dashboard`` passes the DBC's)."""
     driving = rrb.Grid(
-        _plot("speed (m/s)", "truth/speed_mps", "estimate/speed_mps"),
+        _plot("speed (m/s)", ("truth/speed_mps", "true"), ("estimate/speed_mps", "estimated (TVR)")),
         _plot(
             "acceleration (m/s²): measured, TVR, true",
-            "bus/VDC2/LongitudinalAcceleration",
-            "estimate/accel_mps2",
-            "truth/accel_mps2",
+            ("bus/VDC2/LongitudinalAcceleration", "measured (VDC2)"),
+            ("estimate/accel_mps2", "TVR"),
+            ("truth/accel_mps2", "true"),
         ),
         _estimated("grade", "grade: estimated vs true"),
-        _plot("gear", "truth/gear", "bus/ETC2/TransCurrentGear", "bus/ETC2/TransSelectedGear"),
+        _plot(
+            "gear",
+            ("truth/gear", "true"),
+            ("bus/ETC2/TransCurrentGear", "current (ETC2)"),
+            ("bus/ETC2/TransSelectedGear", "selected (ETC2)"),
+        ),
         name="driving",
     )
     road_load = rrb.Grid(
@@ -69,7 +87,7 @@ def blueprint(bus_groups: Sequence[str] = ()) -> rrb.Blueprint:
         name="mass & resistance",
     )
     fuel = rrb.Grid(
-        _plot("fuel rate (L/h)", "truth/fuel_rate_lph", "bus/LFE1/EngineFuelRate"),
+        _plot("fuel rate (L/h)", ("truth/fuel_rate_lph", "true"), ("bus/LFE1/EngineFuelRate", "LFE1")),
         _plot("fuel economy (L/100 km)", f"{ECONOMY}/**"),
         _plot("fuel used (L)", "truth/fuel_used_l"),
         rrb.Spatial2DView(
@@ -92,7 +110,11 @@ def blueprint(bus_groups: Sequence[str] = ()) -> rrb.Blueprint:
         name="health",
     )
     bus = rrb.Grid(
-        _plot("bus load (%)", "truth/bus_load_pct", f"{BUS_STATS}/load_pct"),
+        _plot(
+            "bus load (%)",
+            ("truth/bus_load_pct", "as the emulator counts it"),
+            (f"{BUS_STATS}/load_pct", "from the recorded frames"),
+        ),
         _plot("schedule lateness p99 (ms)", "truth/schedule_lateness_p99_ms"),
         _plot("frames/s", f"{BUS_STATS}/frames_per_s/**"),
         name="bus",

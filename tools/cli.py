@@ -6,13 +6,13 @@ import argparse
 import sys
 
 from fume_hil.errors import InputError
-from tools import demo, record, tvr
+from tools import dashboard, demo, record, replay, tvr
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="fume", description=__doc__)
     subparsers = parser.add_subparsers(dest="command", required=True)
-    for command in (demo, tvr, record):
+    for command in (demo, tvr, record, replay, dashboard):
         command.add_parser(subparsers)
     args = parser.parse_args(argv)
     try:

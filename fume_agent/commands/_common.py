@@ -43,7 +43,10 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
 class AgentRun:
     """Decoder → pipeline → sinks, with the zenoh session and files opened and closed in one place."""
 
-    def __init__(self, args: argparse.Namespace, run_name: str, live: bool = False) -> None:
+    def __init__(
+        self, args: argparse.Namespace, run_name: str, live: bool = False, rerun: RerunLog | None = None
+    ) -> None:
+        """``rerun``: log into this recording (its owner closes it) instead of one from the Rerun options."""
         config = installation(args.vehicle)
         overrides = {
             "driveline_efficiency": args.driveline_efficiency,
@@ -57,9 +60,11 @@ class AgentRun:
         if args.vehicle_id is None:
             args.vehicle_id = args.vehicle
         self.session = open_session_from_args(args)
+        self._own_rerun = rerun is None
+        if rerun is None:
+            rerun = RerunLog.from_args(args, "fume_agent", recording_id=f"{args.vehicle_id}-{run_name}")
         self.sink = EstimateSink(
-            StreamPublisher(args.vehicle_id, "estimate", self.session, args.estimates),
-            RerunLog.from_args(args, "fume_agent", recording_id=f"{args.vehicle_id}-{run_name}"),
+            StreamPublisher(args.vehicle_id, "estimate", self.session, args.estimates), rerun
         )
         self.advice = AdviceSink(
             StreamPublisher(args.vehicle_id, "advice", self.session, args.advice),
@@ -91,6 +96,8 @@ class AgentRun:
         self.advice.summary(self.trip, self.economy.last_t)
         self.advice.close()
         self.sink.close()
+        if self._own_rerun:
+            self.sink.rerun.close()
         if self.session is not None:
             self.session.close()
         if not self.quiet:
