@@ -7,9 +7,13 @@ fixed cost of importing Rerun and opening a recording, paid once at start-up. Th
 as-fast-as-possible mrap_stress recording (its whole per-frame work, so its CPU per second of bus is what
 a live run at that load pays); the emulator plays the same cycle as fast as possible with its truth going
 to a file in both runs, so only Rerun differs. The best of ``--repeats`` runs counts (the machine is
-shared). The verdict is on the steady-state ratio.
+shared).
 
-    python -m tools.benchmarks.rerun_overhead [--short 10] [--long 60] [--repeats 2]
+Then the live case itself: the emulator in real time at 80 % load and the agent listening, both with and
+without ``--rerun-save``, each process's share of a core read from /proc over the same window. The
+verdict is on the live shares: Rerun may add at most ``LIVE_LIMIT`` of a core to either process.
+
+    python -m tools.benchmarks.rerun_overhead [--short 10] [--long 60] [--repeats 2] [--live 40]
 """
 
 from __future__ import annotations
@@ -19,11 +23,15 @@ import resource
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 from fume_agent.bus_input import recorded_frames
+from tools.benchmarks.agent_load import cpu_seconds
+from tools.processes import AGENT_READY_S, Bench, hub, running, stop, wait_for
 
-OVERHEAD_LIMIT = 1.10  # issue 7: logging may slow either process by at most 10 % in steady state
+LIVE_LIMIT = 0.02  # of one core: what Rerun may add to the emulator or the agent in a live run
+WARMUP_S = 8.0  # the emulator's start-up (plant, address claim) stays outside the window
 
 
 def _cpu_seconds(*command: str) -> float:
@@ -48,11 +56,34 @@ def _commands(out: Path, duration: float) -> dict[str, tuple[str, ...]]:
     return {"emulator": emulator, "agent": agent}
 
 
+def _live_shares(duration: float, folder: Path, rerun: bool) -> tuple[float, float]:
+    """The emulator's and the agent's share of a core over a live mrap_stress run's steady part."""
+    bench = Bench.private("mrap")
+    emulator_extra = ["--quiet"] + (["--rerun-save", str(folder / "live-emulator.rrd")] if rerun else [])
+    agent_extra = ["--quiet"] + (["--rerun-save", str(folder / "live-agent.rrd")] if rerun else [])
+    emulator_run = bench.emulator_args(duration, *emulator_extra, bus_profile="mrap_stress")
+    logs = {name: folder / f"live-{name}.log" for name in ("emulator", "agent")}
+    with hub(bench), running("fume_agent.cli", bench.agent_args(*agent_extra), logs["agent"]) as agent:
+        time.sleep(AGENT_READY_S)
+        with running("emulator.cli", emulator_run, logs["emulator"]) as emulator:
+            time.sleep(WARMUP_S)
+            began = time.monotonic(), cpu_seconds(emulator.pid), cpu_seconds(agent.pid)
+            time.sleep(duration - WARMUP_S - 2.0)
+            ended = time.monotonic(), cpu_seconds(emulator.pid), cpu_seconds(agent.pid)
+            if wait_for(emulator, duration + 60) != 0:
+                raise RuntimeError(f"emulator failed:\n{logs['emulator'].read_text()}")
+        if stop(agent) != 0:
+            raise RuntimeError(f"agent failed:\n{logs['agent'].read_text()}")
+    wall = ended[0] - began[0]
+    return (ended[1] - began[1]) / wall, (ended[2] - began[2]) / wall
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     parser.add_argument("--short", type=float, default=10.0, help="simulated seconds, short run (default 10)")
     parser.add_argument("--long", type=float, default=60.0, help="simulated seconds, long run (default 60)")
     parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--live", type=float, default=40.0, help="seconds of each live run (default 40)")
     args = parser.parse_args(argv)
     cpu: dict[tuple[str, float, bool], float] = {}
     with tempfile.TemporaryDirectory() as folder:
@@ -68,23 +99,34 @@ def main(argv: list[str] | None = None) -> int:
         f"mrap_stress, {args.short:g} s and {args.long:g} s simulated ({frames} frames in the long run); "
         f"CPU s, best of {args.repeats}"
     )
-    worst = 0.0
     for name in ("emulator", "agent"):
         bare = cpu[name, args.long, False] - cpu[name, args.short, False]
         rerun = cpu[name, args.long, True] - cpu[name, args.short, True]
         fixed = (cpu[name, args.short, True] - cpu[name, args.short, False]) - (rerun - bare) * (
             args.short / span
         )
-        ratio = rerun / bare
-        worst = max(worst, ratio)
         print(
             f"{name:9s} per {span:g} s of bus: without Rerun {bare:5.2f}, with --rerun-save {rerun:5.2f}: "
-            f"ratio {ratio:.3f} ({1e3 * (rerun - bare) / span:+.1f} ms CPU per second of bus); "
+            f"ratio {rerun / bare:.3f} ({1e3 * (rerun - bare) / span:+.1f} ms CPU per second of bus); "
             f"start-up {fixed:+.2f} s once"
         )
-    verdict = "within" if worst <= OVERHEAD_LIMIT else "OVER"
-    print(f"worst steady-state ratio {worst:.3f}: {verdict} the {OVERHEAD_LIMIT:.2f} limit")
-    return 0 if worst <= OVERHEAD_LIMIT else 1
+    with tempfile.TemporaryDirectory() as folder:
+        bare_shares = _live_shares(args.live, Path(folder), rerun=False)
+        rerun_shares = _live_shares(args.live, Path(folder), rerun=True)
+    print(f"live, mrap_stress in real time, {args.live - WARMUP_S - 2.0:.0f} s window: share of one core")
+    worst = 0.0
+    for name, bare, rerun in zip(("emulator", "agent"), bare_shares, rerun_shares, strict=True):
+        worst = max(worst, rerun - bare)
+        print(
+            f"{name:9s} without Rerun {100 * bare:5.1f} %, with --rerun-save {100 * rerun:5.1f} %: "
+            f"ratio {rerun / bare:.3f} ({100 * (rerun - bare):+.1f} % of a core)"
+        )
+    verdict = "within" if worst <= LIVE_LIMIT else "OVER"
+    print(
+        f"Rerun adds at most {100 * worst:+.1f} % of a core live: "
+        f"{verdict} the {100 * LIVE_LIMIT:.0f} % limit"
+    )
+    return 0 if worst <= LIVE_LIMIT else 1
 
 
 if __name__ == "__main__":
