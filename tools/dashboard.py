@@ -221,21 +221,20 @@ def run(args: argparse.Namespace) -> int:
     figures = _BusFigures(rerun, args.bitrate or info.get("bitrate") or DEFAULT_BITRATE)
     vehicle = args.vehicle or info.get("vehicle") or "lmtv"
     agent = None if args.no_agent else AgentRun(_agent_args(vehicle), "dashboard", rerun=rerun)
-    wall_clock = False
-    drawn = 0
+    # Truth first: on a live recording's wall-clock time base (told by its first frame), else on simulation
+    # time; a viewer then has it at hand when the frames start to arrive.
+    first = next(iter(recorded_frames(log)), None)
+    wall_clock = first is not None and first.timestamp > EPOCH_THRESHOLD_S
+    truth_samples = _log_truth(rerun, truth, wall_clock) if truth is not None else 0
 
     def draw(source: Iterable[can.Message]) -> Iterator[can.Message]:
-        nonlocal wall_clock, drawn
         for frame in source:
-            if drawn == 0:
-                wall_clock = frame.timestamp > EPOCH_THRESHOLD_S
             decoded = decoder.feed(frame)
             figures.on_frame(frame, decoded)
             if decoded is not None:
                 for name, value in decoded.values.items():
                     if value is not None:
                         rerun.scalar(f"bus/{decoded.name}/{name}", decoded.timestamp, value)
-            drawn += 1
             yield frame
 
     try:
@@ -246,7 +245,6 @@ def run(args: argparse.Namespace) -> int:
             for _ in drawing:
                 pass
         figures.close()
-        truth_samples = _log_truth(rerun, truth, wall_clock) if truth is not None else 0
         if agent is not None:
             agent.close()
             agent = None
