@@ -1,0 +1,1 @@
+"""Shipped acceptance suites (``fume accept NAME``); README.md here describes the format."""
