@@ -7,12 +7,13 @@ import sys
 
 from fume_hil.errors import InputError
 from tools import demo, tvr
+from tools.accept import command as accept
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="fume", description=__doc__)
     subparsers = parser.add_subparsers(dest="command", required=True)
-    for command in (demo, tvr):
+    for command in (demo, tvr, accept):
         command.add_parser(subparsers)
     args = parser.parse_args(argv)
     try:
