@@ -1,11 +1,12 @@
 """Issue 7: ``fume accept`` on the shipped example suite passes and writes every report file (three whole
-cycles recorded --afap and replayed: a few minutes on two cores)."""
+cycles recorded --afap and replayed: a few minutes on two cores), and a short live case."""
 
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
 
 from tools.accept.suite import load_suite
+from tools.rrd import entity_rows
 
 
 def test_the_example_suite_passes_with_every_report(tmp_path):
@@ -28,3 +29,35 @@ def test_the_example_suite_passes_with_every_report(tmp_path):
         for suffix in (".png", ".rrd", ".blf", ".truth.jsonl", ".estimates.jsonl"):
             assert (tmp_path / "cases" / f"{case.id}{suffix}").stat().st_size > 0
         assert f'<img src="cases/{case.id}.png"' in html
+
+
+LIVE = """
+[criteria]
+grade_rms_pct = 0.5
+lost_frames = 0
+latency_p99_ms = 200
+
+[[cases]]
+vehicle = "lmtv"
+cycle = "hhddt_transient"
+payload_kg = 1000
+duration_s = 25
+"""
+
+
+def test_a_live_case_measures_latency_and_lost_frames_over_the_bus(tmp_path):
+    suite = tmp_path / "live.toml"
+    suite.write_text(LIVE)
+    result = subprocess.run(
+        [sys.executable, "-m", "tools.cli", "accept", str(suite), "--live", "--out", str(tmp_path / "out")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert result.returncode == 0, result.stderr
+    assert "lost 0 frames, p99 " in result.stderr, result.stderr
+    (case,) = load_suite(str(suite)).cases
+    rows = entity_rows(tmp_path / "out" / "cases" / f"{case.id}.rrd")
+    assert rows["/estimate/grade"] > 0
+    out = ET.parse(tmp_path / "out" / "junit.xml").getroot().find("testsuite/testcase/system-out").text
+    assert "pass: latency_p99_ms " in out

@@ -55,7 +55,8 @@ def run(args: argparse.Namespace) -> int:
     mode = "live" if args.live else "afap"
     at_a_time = "one at a time" if args.live else f"up to {min(jobs, len(suite.cases))} at a time"
     print(
-        f"suite {suite.name}: {len(suite.cases)} cases, {mode}, {at_a_time}, into {out}/",
+        f"suite {suite.name}: {len(suite.cases)} case{'s' if len(suite.cases) != 1 else ''}, {mode}, "
+        f"{at_a_time}, into {out}/",
         file=sys.stderr,
         flush=True,
     )
