@@ -43,6 +43,11 @@ class Fixed:
 fixed = Fixed
 
 
+def _nominal_friction_pct(s: State) -> float:
+    multiplier = s.get("friction_multiplier", 1.0)
+    return s["friction_torque_pct"] / multiplier if multiplier > 0 else s["friction_torque_pct"]
+
+
 # Physical value of each signal the emulated truck has, from its state (plant outputs plus driver and
 # road). Anything missing here goes out as not available.
 SOURCES: dict[str, Source] = {
@@ -61,8 +66,9 @@ SOURCES: dict[str, Source] = {
         0.0, 100.0 * s["indicated_torque_pct"] / max(s["max_available_pct"], 1.0)
     ),
     "ActualMaxAvailableEnginePctTorque": lambda s: s["max_available_pct"],
-    # EEC3
-    "NominalFrictionPctTorque": lambda s: s["friction_torque_pct"],
+    # EEC3: SPN 514 is the ECU's calibrated friction model, which knows nothing of wear: the healthy
+    # engine's friction, not the plant's (a friction fault shows as more indicated torque in EEC1).
+    "NominalFrictionPctTorque": _nominal_friction_pct,
     # CCVS1
     "ParkingBrakeSwitch": fixed(0.0),
     "WheelBasedVehicleSpeed": lambda s: 3.6 * s["speed_mps"],

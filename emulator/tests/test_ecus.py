@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from bus_profiles import SensorProfile, load_bus_profile, load_database
-from emulator.ecus import GroupEncoder, build_groups
+from emulator.ecus import SOURCES, GroupEncoder, build_groups
 from fume_agent.decoder import J1939Decoder
 from fume_hil.j1939 import split_id
 from fume_hil.j1939.transport import bam_frames
@@ -103,3 +103,10 @@ def test_profile_groups_have_the_profile_rates_and_addresses():
     assert groups["EEC1"].period_s == 0.02 and split_id(groups["EEC1"].arbitration_id).priority == 3
     assert groups["EBC1"].source_address == 0x0B and groups["ETC1"].source_address == 0x03
     assert groups["EC1"].length == 40
+
+
+def test_nominal_friction_is_the_healthy_engines_whatever_the_wear():
+    # SPN 514 is the ECU's calibration: worn to 1.1x, the plant's friction rises but EEC3 does not.
+    worn = {"friction_torque_pct": 5.5, "friction_multiplier": 1.1}
+    assert SOURCES["NominalFrictionPctTorque"](worn) == pytest.approx(5.0)
+    assert SOURCES["NominalFrictionPctTorque"]({"friction_torque_pct": 5.0}) == 5.0
