@@ -9,7 +9,7 @@ never raised.
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Collection, Mapping
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import NamedTuple
@@ -81,6 +81,8 @@ class J1939Decoder:
             self._index[pgn] = _Layout(message, signals, wanted is None or message.name in wanted)
         self.bam = BamReceiver()
         self.counters: Counter[str] = Counter()
+        # --- hook: groups outside the DBC (DM1) go, as payload bytes, to whoever parses them itself.
+        self.raw_handlers: dict[int, Callable[[int, float, bytes], None]] = {}
 
     def feed(self, frame: can.Message) -> Decoded | None:
         """Decode one frame; returns ``None`` for frames that carry no application data (or are bad)."""
@@ -106,6 +108,12 @@ class J1939Decoder:
     def _decode(self, pgn: int, source: int, timestamp: float, data: bytes) -> Decoded | None:
         layout = self._index.get(pgn)
         if layout is None:
+            # --- hook: raw_handlers (see __init__)
+            raw = self.raw_handlers.get(pgn)
+            if raw is not None:
+                raw(source, timestamp, data)
+                return None
+            # --- end of hook
             self.counters["network_management" if pgn in NETWORK_MANAGEMENT else "unknown_pgn"] += 1
             return None
         if len(data) != layout.message.length:

@@ -1,6 +1,8 @@
-"""Where the agent's estimates go: zenoh, a JSON Lines file and Rerun, all through one sink."""
+"""Where the agent's estimates and health samples go: zenoh, a JSON Lines file and Rerun, one sink each."""
 
 from __future__ import annotations
+
+from typing import Any
 
 from fume_agent.pipeline import Estimate
 from fume_hil.streams import StreamPublisher
@@ -24,3 +26,18 @@ class EstimateSink:
     def close(self) -> None:
         self.publisher.close()
         self.rerun.close()
+
+
+class HealthSink:
+    """Alarms, residuals, trouble codes and lamps, as ``health/<name>`` samples."""
+
+    def __init__(self, publisher: StreamPublisher, rerun: RerunLog) -> None:
+        self.publisher = publisher
+        self.rerun = rerun
+
+    def __call__(self, name: str, value: float, t_sim: float, extra: dict[str, Any]) -> None:
+        self.publisher.publish(name, value, t_sim, **extra)
+        self.rerun.scalar(f"health/{name}", extra.get("t_ref", t_sim), value)
+
+    def close(self) -> None:
+        self.publisher.close()

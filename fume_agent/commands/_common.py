@@ -11,9 +11,12 @@ from pathlib import Path
 import can
 
 from fume_agent.decoder import J1939Decoder
+from fume_agent.health import WANTED_GROUPS as HEALTH_GROUPS
+from fume_agent.health import HealthConfig, HealthMonitor, merge_wanted
 from fume_agent.installations import installation
-from fume_agent.outputs import EstimateSink
-from fume_agent.pipeline import WANTED_GROUPS, Pipeline
+from fume_agent.outputs import EstimateSink, HealthSink
+from fume_agent.pipeline import WANTED_GROUPS, Estimate, Pipeline
+from fume_hil.j1939.ids import PGN_DM1
 from fume_hil.streams import StreamPublisher, add_zenoh_arguments, open_session_from_args
 from fume_hil.viz import RerunLog, add_rerun_arguments
 
@@ -22,6 +25,9 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--vehicle", default="lmtv", help="installation: lmtv, mrap or class8 (default lmtv)")
     parser.add_argument("--vehicle-id", help="zenoh vehicle id (default: the installation's name)")
     parser.add_argument("--estimates", type=Path, help="write estimates to a JSON Lines file")
+    parser.add_argument(
+        "--health", type=Path, help="write health samples (alarms, residuals, DTCs) to a JSON Lines file"
+    )
     parser.add_argument("--driveline-efficiency", type=float, help="override the installation's value")
     parser.add_argument("--prior-mass-kg", type=float, help="override the installation's value")
     parser.add_argument(
@@ -38,7 +44,8 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 class AgentRun:
-    """Decoder → pipeline → sinks, with the zenoh session and files opened and closed in one place."""
+    """Decoder → pipeline and health monitor → sinks, with the zenoh session and files opened and closed
+    in one place. The monitor sees every decoded group, every DM1 and every estimate."""
 
     def __init__(self, args: argparse.Namespace, run_name: str, live: bool = False) -> None:
         config = installation(args.vehicle)
@@ -58,21 +65,34 @@ class AgentRun:
             StreamPublisher(args.vehicle_id, "estimate", self.session, args.estimates),
             RerunLog.from_args(args, "fume_agent", recording_id=f"{args.vehicle_id}-{run_name}"),
         )
-        self.decoder = J1939Decoder(wanted=WANTED_GROUPS)
-        self.pipeline = Pipeline(self.sink, config)
+        self.health_sink = HealthSink(
+            StreamPublisher(args.vehicle_id, "health", self.session, args.health), self.sink.rerun
+        )
+        self.health = HealthMonitor(
+            self.health_sink, HealthConfig(config.driveline_efficiency, config.wheel_rotating_mass_kg)
+        )
+        self.decoder = J1939Decoder(wanted=merge_wanted(WANTED_GROUPS, HEALTH_GROUPS))
+        self.decoder.raw_handlers[PGN_DM1] = self.health.on_dm1
+        self.pipeline = Pipeline(self._emit, config)
         self.quiet = args.quiet
 
+    def _emit(self, estimate: Estimate) -> None:
+        self.sink(estimate)
+        self.health.on_estimate(estimate)
+
     def consume(self, frames: Iterable[can.Message | None]) -> None:
-        decoder, pipeline = self.decoder, self.pipeline
+        decoder, pipeline, health = self.decoder, self.pipeline, self.health
         for frame in frames:
             if frame is None:
                 continue
             group = decoder.feed(frame)
             if group is not None:
                 pipeline.on_group(group)
+                health.on_group(group)
 
     def close(self) -> None:
         self.pipeline.finish()
+        self.health_sink.close()
         self.sink.close()
         if self.session is not None:
             self.session.close()
@@ -101,4 +121,5 @@ class AgentRun:
                 if latest["accelerometer_misoriented"].value:
                     line += " (accelerometer mis-oriented?)"
             lines.append(f"{line}; grade from {grade_source}")
+        lines.append(self.health.describe())
         return "\n".join(lines)

@@ -1,0 +1,131 @@
+"""One monitored residual: blocks of samples, a healthy calibration, a CUSUM and the alarm's life cycle.
+
+Residual samples at 2-50 Hz are strongly autocorrelated (the same hill, the same gear), so the
+detector runs on block means over a fixed amount of qualifying time instead: that makes the blocks
+nearly independent, which is what the CUSUM's false-alarm arithmetic assumes. The first blocks after
+the residual's model is learned calibrate it (mean and standard deviation of blocks the model was not
+fitted on); from then on each block's z-score goes to the CUSUM.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from fume_agent.health.detectors import CusumState, cusum
+
+# name, value, t_sim, extra fields
+Emit = Callable[[str, float, float, dict[str, Any]], None]
+
+
+@dataclass(frozen=True)
+class ChannelSpec:
+    name: str  # the alarm goes out as health/<name>
+    direction: int  # +1: the fault raises the residual; -1: it lowers it
+    block_s: float  # qualifying seconds per block
+    unit: str
+    # Shifts smaller than this (in the residual's unit) are not worth an alarm: the standard deviation
+    # used never falls below it, which also covers a calibration that happened to be quiet.
+    sigma_floor: float
+    calibration_blocks: int = 12
+
+
+class Channel:
+    def __init__(self, spec: ChannelSpec, k: float, h: float, emit: Emit) -> None:
+        self.spec = spec
+        self.k = k
+        self.h = h
+        self._emit = emit
+        self._sum = 0.0
+        self._weight = 0.0
+        self._block_start: float | None = None
+        self._calibration: list[float] = []
+        self.mean: float | None = None
+        self.sigma: float | None = None
+        self._state = CusumState()
+        self._starts: list[float] = []  # each monitored block's first sample time, for onsets
+        self.alarm = False
+        self.raised = 0
+        self.blocks = 0
+
+    def add(self, t: float, value: float, weight_s: float) -> None:
+        """One residual sample worth ``weight_s`` seconds of qualifying operation."""
+        if not math.isfinite(value):
+            return
+        if self._block_start is None:
+            self._block_start = t
+        self._sum += value * weight_s
+        self._weight += weight_s
+        if self._weight >= self.spec.block_s - 1e-9:
+            block = self._sum / self._weight
+            start = self._block_start
+            self._sum = self._weight = 0.0
+            self._block_start = None
+            self._on_block(start, t, block)
+
+    def restart(self) -> None:
+        """The model was re-learned (a payload change, say): calibrate again, drop any alarm."""
+        if self.alarm:
+            self._clear(self._starts[-1] if self._starts else 0.0)
+        self._sum = self._weight = 0.0
+        self._block_start = None
+        self._calibration.clear()
+        self.mean = self.sigma = None
+        self._state = CusumState()
+        self._starts.clear()
+
+    def _on_block(self, start: float, end: float, block: float) -> None:
+        spec = self.spec
+        if self.mean is None:
+            self._calibration.append(block)
+            if len(self._calibration) >= spec.calibration_blocks:
+                values = np.array(self._calibration)
+                self.mean = float(values.mean())
+                self.sigma = max(float(values.std(ddof=1)), spec.sigma_floor)
+                self._emit(
+                    f"calibration/{spec.name}",
+                    self.mean,
+                    end,
+                    {"sigma": self.sigma, "unit": spec.unit, "h": self.h, "k": self.k},
+                )
+            return
+        assert self.sigma is not None
+        z = spec.direction * (block - self.mean) / self.sigma
+        self.blocks += 1
+        self._starts.append(start)
+        _, alarm, run, self._state = cusum(np.array([z]), self.k, self.h, self._state)
+        self._emit(f"residual/{spec.name}", z, end, {"block": block, "g": self._state.g})
+        if alarm[0] and not self.alarm:
+            self.alarm = True
+            self.raised += 1
+            self._publish(end, 1.0, int(run[0]))
+        elif alarm[0]:
+            self._publish(end, 1.0, int(run[0]))  # still on: the severity so far
+        elif self.alarm:
+            self._clear(end)
+
+    def _publish(self, t: float, value: float, run: int) -> None:
+        state = self._state
+        mean_z = state.run_sum / max(run, 1)
+        onset = self._starts[-run] if 0 < run <= len(self._starts) else self._starts[0]
+        self._emit(
+            self.spec.name,
+            value,
+            t,
+            {
+                "onset_s": onset,
+                # the change: the mean since the onset, back in the residual's unit
+                "severity": self.spec.direction * mean_z * (self.sigma or 0.0),
+                "unit": self.spec.unit,
+                # how sure the mean since the onset is above the healthy one (one-sided normal)
+                "confidence": 0.5 * math.erfc(-mean_z * math.sqrt(max(run, 1)) / math.sqrt(2)),
+            },
+        )
+
+    def _clear(self, t: float) -> None:
+        self.alarm = False
+        self._emit(self.spec.name, 0.0, t, {"unit": self.spec.unit})

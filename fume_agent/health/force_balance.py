@@ -1,0 +1,69 @@
+"""Residuals of the engine's torque: against the learned road load, and against friction when unloaded.
+
+Friction wear (accessories, bearings, hub) makes the engine burn more indicated torque (EEC1 SPN 513)
+for the same wheel force, while EEC3's nominal friction (SPN 514) is the ECU's calibration and does
+not know about it. Both residuals are in percent of the reference torque, the unit EEC1 reports in.
+
+``force_balance``: the torque EEC1 reports, less nominal friction, against what the road load asks
+for, (m + m_rot)·a + C1 + C2·v + C3·v² + m·g·sin α through the driveline, plus the engine's own
+inertia. The mass and resistance come from the agent's estimator, frozen once it has learned enough:
+the estimator itself keeps adapting and would slowly take any wear into C1.
+
+``engine_friction``: standing still on the brake, with the accelerator up, the transmission lets the
+engine idle free, so indicated torque is the friction (and accessories) alone: EEC1 against EEC3
+directly, with no vehicle model in between.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+G = 9.80665
+
+
+@dataclass(frozen=True)
+class RoadLoad:
+    """The healthy truck's force balance, as the estimator had it when frozen."""
+
+    mass_kg: float
+    c1_n: float
+    c2_n_per_mps: float
+    c3_n_per_mps2: float
+
+    def wheel_force(self, accel: float, speed: float, grade: float, rotating_kg: float) -> float:
+        """Wheel force that accelerates the truck (and its wheels) against the road."""
+        return (
+            (self.mass_kg + rotating_kg) * accel
+            + self.c1_n
+            + self.c2_n_per_mps * speed
+            + self.c3_n_per_mps2 * speed * speed
+            + self.mass_kg * G * math.sin(math.atan(grade))
+        )
+
+
+def force_balance_residual(
+    load: RoadLoad,
+    accel: float,
+    speed: float,
+    grade: float,
+    torque_pct: float,
+    friction_pct: float,
+    rpm: float,
+    reference_nm: float,
+    engine_inertia_kgm2: float,
+    efficiency: float,
+    rotating_kg: float,
+) -> float:
+    """Reported net torque less the torque the road load asks for, in percent of reference torque.
+
+    Locked in gear the engine turns at ω = k·v (k = ω/v), so wheel force F = T·k·η less J_e·k²·a."""
+    ratio = rpm * (2 * math.pi / 60) / speed
+    force = load.wheel_force(accel, speed, grade, rotating_kg) + engine_inertia_kgm2 * ratio * ratio * accel
+    required_pct = 100.0 * force / (ratio * efficiency * reference_nm)
+    return torque_pct - friction_pct - required_pct
+
+
+def engine_friction_residual(torque_pct: float, friction_pct: float) -> float:
+    """Indicated torque of the free-idling engine less its nominal friction, in percent."""
+    return torque_pct - friction_pct

@@ -1,0 +1,383 @@
+"""The agent's health monitor: model-based residuals, a CUSUM on each, and the ECUs' own trouble codes.
+
+It reads the same decoded groups as the estimation pipeline (plus fuel, temperatures and oil pressure)
+and the pipeline's estimates (speed, acceleration and grade per instant, and the learned mass and
+resistance). Each residual's model is learned from the truck itself while it is assumed healthy,
+then calibrated on the blocks that follow, then watched:
+
+| alarm (health/<name>) | residual | model | fault it is for |
+|---|---|---|---|
+| ``engine_friction`` | EEC1 torque less EEC3 nominal friction, idling free at a stop | none | friction wear |
+| ``force_balance`` | EEC1 net torque less the frozen road load's | estimator's m, C1..C3 | wear, drag |
+| ``fuel_efficiency`` | LFE1 fuel rate over a learned map of speed × torque | bilinear map | injectors |
+| ``oil_pressure`` | EFL/P1 oil pressure over a learned pump law | log-linear | pump wear |
+| ``coolant_high`` / ``coolant_low`` | ET1 coolant temperature once warm | its level | thermostat |
+
+Thresholds, for a stated false-alarm rate: every channel's CUSUM (k = 0.5, tuned to a shift of one
+block standard deviation) gets an in-control average run length of FALSE_ALARM_MARGIN times the test
+horizon (two hours of driving) times the number of channels, counted in its own blocks, so that all
+channels together raise a false alarm less than once in ten such horizons if the blocks were
+independent and normal. The standard deviation never falls below a floor per channel, the smallest
+change worth reporting, which also guards against a calibration that happened to be quiet.
+
+DM1 from every ECU goes into the active-DTC list; each code that becomes active, changes its count or
+clears is published as ``health/dtc/<source>/<spn>.<fmi>``, and each lamp as ``health/lamp/<name>``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from fume_agent.decoder import Decoded
+from fume_agent.health.channel import Channel, ChannelSpec
+from fume_agent.health.detectors import cusum_threshold
+from fume_agent.health.dtc import DtcTracker
+from fume_agent.health.force_balance import RoadLoad, engine_friction_residual, force_balance_residual
+from fume_agent.health.fuel import FuelMap, fuel_residual_pct
+from fume_agent.health.thermal import WARM_COOLANT_C, OilPressureLaw
+from fume_agent.pipeline import Estimate
+from fume_agent.signals import History
+
+HORIZON_S = 7200.0  # the stated test horizon: two hours of driving
+FALSE_ALARM_MARGIN = 10.0  # ... and an in-control run length ten times that, all channels together
+CUSUM_K = 0.5
+
+CHANNELS = (
+    ChannelSpec("engine_friction", +1, block_s=5.0, unit="% ref torque", sigma_floor=0.1),
+    ChannelSpec("force_balance", +1, block_s=10.0, unit="% ref torque", sigma_floor=0.3),
+    ChannelSpec("fuel_efficiency", +1, block_s=10.0, unit="%", sigma_floor=0.5),
+    ChannelSpec("oil_pressure", -1, block_s=20.0, unit="%", sigma_floor=2.0),
+    ChannelSpec("coolant_high", +1, block_s=30.0, unit="K", sigma_floor=1.0, calibration_blocks=10),
+    ChannelSpec("coolant_low", -1, block_s=30.0, unit="K", sigma_floor=1.0, calibration_blocks=10),
+)
+
+# Force balance: the estimator's mass and resistance are frozen after this much valid excitation (its
+# mass is within 2 % by 120 s; C1 takes longer), and again as long after a payload change it reports.
+FREEZE_EXCITATION_S = 150.0
+MIN_SPEED_MPS = 3.0
+MIN_NET_TORQUE_PCT = 5.0  # driving, not coasting: on overrun the engine reports no indicated torque
+GUARD_S = 0.5
+SETTLE_S = 1.5
+# Engine friction: standing, on the brake, accelerator up, for this long around the instant judged.
+IDLE_BEFORE_S, IDLE_AFTER_S, IDLE_LAG_S = 3.0, 1.0, 1.5
+STANDSTILL_KPH = 0.5  # CCVS1 speed noise (~0.07 km/h) goes on at a standstill
+IDLE_BRAKE_PCT = 5.2  # the transmission frees the turbine from about 5 % brake
+# Fuel: the map is learned from this much working operation, then the residual only where it applies.
+FUEL_FIT_S = 200.0
+FUEL_MIN_WORK_PCT = 10.0  # below, idle fuel dominates and a worn injector hardly shows
+
+
+def _thresholds() -> dict[str, float]:
+    """h per channel: ARL0 = margin × horizon × channels, in the channel's blocks."""
+    return {
+        spec.name: cusum_threshold(FALSE_ALARM_MARGIN * len(CHANNELS) * HORIZON_S / spec.block_s, CUSUM_K)
+        for spec in CHANNELS
+    }
+
+
+@dataclass(frozen=True)
+class HealthConfig:
+    driveline_efficiency: float
+    wheel_rotating_mass_kg: float
+
+
+class HealthMonitor:
+    def __init__(self, emit: Callable[[str, float, float, dict[str, Any]], None], config: HealthConfig):
+        """``emit(name, value, t_sim, extra)`` for every health sample; ``t_ref`` is in ``extra``."""
+        self.config = config
+        self._emit_sample = emit
+        thresholds = _thresholds()
+        self.channels = {
+            spec.name: Channel(spec, CUSUM_K, thresholds[spec.name], self._emit) for spec in CHANNELS
+        }
+        self.dtcs = DtcTracker()
+        self.newest_frame_time = -math.inf
+        self.torque_pct = History()
+        self.engine_rpm = History()
+        self.friction_pct = History()
+        self.shifting = History()
+        self.unlocked = History()
+        self.braking = History()
+        self.not_idle = History()
+        self.reference_torque_nm: float | None = None
+        self.engine_inertia_kgm2 = 0.0
+        self._speed_kph: float | None = None
+        self._brake_pct: float | None = None
+        self._accel_pedal_pct: float | None = None
+        self._next_idle_check = -math.inf
+        self._oil_c: float | None = None
+        self._warm = False
+        self.fuel_map = FuelMap()
+        self.oil_law = OilPressureLaw()
+        # From the pipeline's estimates
+        self._latest: dict[str, float] = {}
+        self._instant: dict[str, float] = {}
+        self._instant_t = math.nan
+        self.road_load: RoadLoad | None = None
+        self._payload_changes = 0.0
+        self._excitation_at_change = 0.0
+        self._lamps: dict[str, bool] = {}
+
+    # --- output -------------------------------------------------------------------------------
+
+    def _emit(self, name: str, value: float, t_ref: float, extra: dict[str, Any]) -> None:
+        self._emit_sample(name, value, max(self.newest_frame_time, t_ref), {"t_ref": t_ref, **extra})
+
+    # --- decoded groups -----------------------------------------------------------------------
+
+    def on_group(self, group: Decoded) -> None:
+        t = group.timestamp
+        self.newest_frame_time = max(self.newest_frame_time, t)
+        handler = _HANDLERS.get(group.name)
+        if handler is not None:
+            handler(self, t, group.values)
+
+    def _on_eec1(self, t: float, v: dict[str, float | None]) -> None:
+        pct, frac = v["ActualEnginePctTorque"], v["ActualEnginePctTorqueFrac"]
+        if pct is not None:
+            self.torque_pct.append(t, pct + (frac or 0.0))
+        if v["EngineSpeed"] is not None:
+            self.engine_rpm.append(t, v["EngineSpeed"])
+        if t >= self._next_idle_check:
+            self._next_idle_check = t + 1.0
+            self._idle_sample(t - IDLE_LAG_S)
+
+    def _on_eec2(self, t: float, v: dict[str, float | None]) -> None:
+        self._accel_pedal_pct = v["AccelPedalPosition1"]
+        self._update_idle(t)
+
+    def _on_eec3(self, t: float, v: dict[str, float | None]) -> None:
+        if v["NominalFrictionPctTorque"] is not None:
+            self.friction_pct.append(t, v["NominalFrictionPctTorque"])
+
+    def _on_ec1(self, t: float, v: dict[str, float | None]) -> None:
+        if v["EngineReferenceTorque"]:
+            self.reference_torque_nm = v["EngineReferenceTorque"]
+        if v["EngineMomentOfInertia"] is not None:
+            self.engine_inertia_kgm2 = v["EngineMomentOfInertia"]
+
+    def _on_etc1(self, t: float, v: dict[str, float | None]) -> None:
+        shifting = v["TransShiftInProcess"]
+        self.shifting.append_change(t, 1.0 if shifting is None else shifting)
+        lockup = v["TorqueConverterLockupEngaged"]
+        self.unlocked.append_change(t, 1.0 if lockup is None else 1.0 - lockup)
+
+    def _on_ebc1(self, t: float, v: dict[str, float | None]) -> None:
+        pedal, switch = v["BrakePedalPosition"], v["EBSBrakeSwitch"]
+        self.braking.append_change(t, 1.0 if (switch or 0) > 0 or (pedal or 0) > 1.0 else 0.0)
+        self._brake_pct = pedal
+        self._update_idle(t)
+
+    def _on_ccvs1(self, t: float, v: dict[str, float | None]) -> None:
+        if v["BrakeSwitch"]:
+            self.braking.append_change(t, 1.0)
+        self._speed_kph = v["WheelBasedVehicleSpeed"]
+        self._update_idle(t)
+
+    def _on_lfe1(self, t: float, v: dict[str, float | None]) -> None:
+        fuel = v["EngineFuelRate"]
+        if fuel is None or self.shifting.any_above(t - GUARD_S, t + GUARD_S, 0.5):
+            return
+        pct = self.torque_pct.mean(t - 0.05, t + 0.05)
+        rpm = self.engine_rpm.mean(t - 0.05, t + 0.05)
+        friction = self.friction_pct.at(t)
+        if pct is None or rpm is None or friction is None or pct - friction < FUEL_MIN_WORK_PCT:
+            return
+        fuel_map = self.fuel_map
+        if not fuel_map.fitted:
+            fuel_map.learn(rpm, pct, fuel)
+            if fuel_map.samples * 0.1 >= FUEL_FIT_S:
+                fuel_map.fit()
+            return
+        predicted = fuel_map.predict(rpm, pct)
+        if predicted is not None and predicted > 0:
+            self.channels["fuel_efficiency"].add(t, fuel_residual_pct(fuel, predicted), 0.1)
+
+    def _on_et1(self, t: float, v: dict[str, float | None]) -> None:
+        self._oil_c = v["EngineOilTemperature1"]
+        coolant = v["EngineCoolantTemperature"]
+        if coolant is None:
+            return
+        self._warm = self._warm or coolant >= WARM_COOLANT_C
+        if self._warm:
+            self.channels["coolant_high"].add(t, coolant, 1.0)
+            self.channels["coolant_low"].add(t, coolant, 1.0)
+
+    def _on_eflp1(self, t: float, v: dict[str, float | None]) -> None:
+        pressure, oil = v["EngineOilPressure1"], self._oil_c
+        rpm = self.engine_rpm.mean(t - 0.05, t + 0.05)
+        if pressure is None or oil is None or rpm is None or rpm < 400 or pressure <= 0:
+            return
+        law = self.oil_law
+        if not law.fitted:
+            law.learn(rpm, oil, pressure)
+            return
+        residual = law.residual_pct(rpm, oil, pressure)
+        if residual is not None:
+            self.channels["oil_pressure"].add(t, residual, 0.5)
+
+    # --- engine friction at a free idle -------------------------------------------------------
+
+    def _update_idle(self, t: float) -> None:
+        idle = (
+            self._speed_kph is not None
+            and self._speed_kph < STANDSTILL_KPH
+            and (self._brake_pct or 0.0) >= IDLE_BRAKE_PCT
+            and self._accel_pedal_pct is not None
+            and self._accel_pedal_pct < 1.0
+        )
+        self.not_idle.append_change(t, 0.0 if idle else 1.0)
+
+    def _idle_sample(self, t: float) -> None:
+        if not self.not_idle.times or self.not_idle.times[0] > t - IDLE_BEFORE_S:
+            return
+        if self.not_idle.any_above(t - IDLE_BEFORE_S, t + IDLE_AFTER_S, 0.5):
+            return
+        pct = self.torque_pct.mean(t - 0.5, t + 0.5)
+        friction = self.friction_pct.at(t)
+        if pct is not None and friction is not None:
+            self.channels["engine_friction"].add(t, engine_friction_residual(pct, friction), 1.0)
+
+    # --- the pipeline's estimates -------------------------------------------------------------
+
+    def on_estimate(self, estimate: Estimate) -> None:
+        name = estimate.name
+        if name in ("accel_mps2", "speed_mps", "grade"):
+            if estimate.t_ref != self._instant_t:
+                self._instant_t = estimate.t_ref
+                self._instant.clear()
+            self._instant[name] = estimate.value
+            if name == "grade" and len(self._instant) == 3:
+                self._force_sample(estimate.t_ref)
+            return
+        self._latest[name] = estimate.value
+        if name == "valid_excitation_s":
+            self._watch_road_load(estimate.value)
+
+    def _watch_road_load(self, excitation_s: float) -> None:
+        changes = self._latest.get("payload_changes", 0.0)
+        if changes != self._payload_changes:
+            # A new payload: the frozen load no longer holds; learn it again from the new mass.
+            self._payload_changes = changes
+            self._excitation_at_change = excitation_s
+            self.road_load = None
+            self.channels["force_balance"].restart()
+        if self.road_load is None and excitation_s - self._excitation_at_change >= FREEZE_EXCITATION_S:
+            latest = self._latest
+            self.road_load = RoadLoad(
+                latest["mass_kg"], latest["c1_n"], latest["c2_n_per_mps"], latest["c3_n_per_mps2"]
+            )
+
+    def _force_sample(self, t: float) -> None:
+        load, reference = self.road_load, self.reference_torque_nm
+        speed = self._instant["speed_mps"]
+        if load is None or reference is None or speed < MIN_SPEED_MPS or not math.isfinite(speed):
+            return
+        if (
+            self.braking.any_above(t - GUARD_S, t + GUARD_S, 0.5)
+            or self.shifting.any_above(t - SETTLE_S, t + GUARD_S, 0.5)
+            or self.unlocked.any_above(t - SETTLE_S, t + GUARD_S, 0.5)
+        ):
+            return
+        pct = self.torque_pct.mean(t - 0.05, t + 0.05)
+        rpm = self.engine_rpm.mean(t - 0.05, t + 0.05)
+        friction = self.friction_pct.at(t)
+        if pct is None or rpm is None or friction is None or pct - friction < MIN_NET_TORQUE_PCT:
+            return
+        accel, grade = self._instant["accel_mps2"], self._instant["grade"]
+        if not (math.isfinite(accel) and math.isfinite(grade)):
+            return
+        residual = force_balance_residual(
+            load,
+            accel,
+            speed,
+            grade,
+            pct,
+            friction,
+            rpm,
+            reference,
+            self.engine_inertia_kgm2,
+            self.config.driveline_efficiency,
+            self.config.wheel_rotating_mass_kg,
+        )
+        self.channels["force_balance"].add(t, residual, 0.1)
+
+    # --- DM1 ----------------------------------------------------------------------------------
+
+    def on_dm1(self, source: int, timestamp: float, data: bytes) -> None:
+        """A DM1 payload (single frame or reassembled BAM) from ``source``."""
+        self.newest_frame_time = max(self.newest_frame_time, timestamp)
+        for change in self.dtcs.on_dm1(source, timestamp, data):
+            dtc = change.dtc
+            self._emit(
+                dtc.name,
+                1.0 if change.active else 0.0,
+                timestamp,
+                {
+                    "source": dtc.source,
+                    "spn": dtc.spn,
+                    "fmi": dtc.fmi,
+                    "occurrence": dtc.occurrence,
+                    "since_s": dtc.since_s,
+                },
+            )
+        for lamp, lit in self.dtcs.lit().items():
+            if self._lamps.get(lamp, False) != lit:
+                self._lamps[lamp] = lit
+                self._emit(f"lamp/{lamp}", 1.0 if lit else 0.0, timestamp, {})
+
+    def describe(self) -> str:
+        parts = []
+        for name, channel in self.channels.items():
+            if channel.mean is None:
+                parts.append(f"{name} learning")
+            else:
+                state = "ALARM" if channel.alarm else "ok"
+                parts.append(f"{name} {state} ({channel.raised} raised, {channel.blocks} blocks)")
+        dtcs = ", ".join(
+            f"SPN {d.spn} FMI {d.fmi} x{d.occurrence} from {d.source:#04x}" for d in self.dtcs.active.values()
+        )
+        counts = dict(self.dtcs.counters)
+        return (
+            "health: " + "; ".join(parts) + f"\nactive DTCs: {dtcs or 'none'} "
+            f"(DM1 {counts.get('dm1', 0)}, malformed {counts.get('dm1_malformed', 0)})"
+        )
+
+
+# The signals the handlers read (merged with the pipeline's, so the decoder unpacks each group once).
+WANTED_GROUPS: dict[str, tuple[str, ...]] = {
+    "EEC1": ("ActualEnginePctTorque", "ActualEnginePctTorqueFrac", "EngineSpeed"),
+    "EEC2": ("AccelPedalPosition1",),
+    "EEC3": ("NominalFrictionPctTorque",),
+    "EC1": ("EngineReferenceTorque", "EngineMomentOfInertia"),
+    "ETC1": ("TransShiftInProcess", "TorqueConverterLockupEngaged"),
+    "EBC1": ("BrakePedalPosition", "EBSBrakeSwitch"),
+    "CCVS1": ("BrakeSwitch", "WheelBasedVehicleSpeed"),
+    "LFE1": ("EngineFuelRate",),
+    "ET1": ("EngineCoolantTemperature", "EngineOilTemperature1"),
+    "EFL_P1": ("EngineOilPressure1",),
+}
+_HANDLERS: dict[str, Callable[[HealthMonitor, float, dict[str, float | None]], None]] = {
+    "EEC1": HealthMonitor._on_eec1,
+    "EEC2": HealthMonitor._on_eec2,
+    "EEC3": HealthMonitor._on_eec3,
+    "EC1": HealthMonitor._on_ec1,
+    "ETC1": HealthMonitor._on_etc1,
+    "EBC1": HealthMonitor._on_ebc1,
+    "CCVS1": HealthMonitor._on_ccvs1,
+    "LFE1": HealthMonitor._on_lfe1,
+    "ET1": HealthMonitor._on_et1,
+    "EFL_P1": HealthMonitor._on_eflp1,
+}
+
+
+def merge_wanted(*mappings: dict[str, tuple[str, ...]]) -> dict[str, tuple[str, ...]]:
+    """The union of several consumers' wanted groups and signals."""
+    merged: dict[str, tuple[str, ...]] = {}
+    for mapping in mappings:
+        for group, signals in mapping.items():
+            merged[group] = tuple(dict.fromkeys(merged.get(group, ()) + tuple(signals)))
+    return merged

@@ -1,0 +1,186 @@
+"""Health monitor units: the CUSUM's false-alarm rate and delay on synthetic data, streaming equals batch,
+alarms that clear, channel onsets, the learned fuel map and oil law, and DM1 into the DTC list."""
+
+from __future__ import annotations
+
+import math
+
+import can
+import numpy as np
+import pytest
+
+from fume_agent.decoder import J1939Decoder
+from fume_agent.health.channel import Channel, ChannelSpec
+from fume_agent.health.detectors import (
+    cusum,
+    cusum_arl0,
+    cusum_threshold,
+    shewhart,
+    shewhart_threshold,
+)
+from fume_agent.health.dtc import DtcTracker
+from fume_agent.health.fuel import FuelMap
+from fume_agent.health.thermal import OilPressureLaw
+from fume_hil.j1939.dm1 import Dtc, Lamps, encode_dm1
+from fume_hil.j1939.ids import PGN_DM1, frame_id
+from fume_hil.j1939.transport import bam_frames
+
+
+def _raises(alarm: np.ndarray) -> int:
+    return int(np.count_nonzero(alarm[1:] & ~alarm[:-1]) + alarm[0])
+
+
+def test_threshold_inverts_siegmunds_arl0():
+    h = cusum_threshold(10_000, 0.5)
+    assert cusum_arl0(h, 0.5) == pytest.approx(10_000, rel=1e-6)
+    with pytest.raises(ValueError):
+        cusum_threshold(0.5, 0.5)
+
+
+def test_false_alarm_rate_on_healthy_noise_matches_the_stated_arl0():
+    arl0 = 500.0
+    h = cusum_threshold(arl0, 0.5)
+    z = np.random.default_rng(1).standard_normal(400_000)
+    _, alarm, _, _ = cusum(z, 0.5, h)
+    # Each alarm holds about h/k samples before it can rise again, a few percent of the run length.
+    assert 0.7 * len(z) / arl0 <= _raises(alarm) <= 1.2 * len(z) / arl0
+
+
+def test_delay_for_a_one_sigma_shift_is_what_the_cusum_promises():
+    h = cusum_threshold(72_000, 0.5)
+    rng = np.random.default_rng(2)
+    delays = []
+    for _ in range(200):
+        z = rng.standard_normal(200) + 1.0  # the change is there from the start
+        _, alarm, run, _ = cusum(z, 0.5, h)
+        first = int(np.argmax(alarm))
+        assert alarm[first]
+        delays.append(first + 1)
+        assert run[first] <= first + 1  # the onset estimate is not before the data
+    # Siegmund's out-of-control run length for a drift of δ − k = 0.5 per sample.
+    b = h + 1.166
+    expected = (math.exp(-2 * 0.5 * b) + 2 * 0.5 * b - 1) / (2 * 0.5**2)
+    assert np.mean(delays) == pytest.approx(expected, rel=0.2)
+
+
+def test_streaming_in_chunks_equals_one_batch():
+    z = np.random.default_rng(3).standard_normal(5000) + np.r_[np.zeros(2500), np.full(2500, 0.8)]
+    g_all, alarm_all, run_all, end_all = cusum(z, 0.5, 6.0)
+    state, pieces = None, []
+    for chunk in np.array_split(z, 37):
+        g, alarm, run, state = cusum(chunk, 0.5, 6.0, state)
+        pieces.append((g, alarm, run))
+    assert np.array_equal(np.concatenate([p[0] for p in pieces]), g_all)
+    assert np.array_equal(np.concatenate([p[1] for p in pieces]), alarm_all)
+    assert np.array_equal(np.concatenate([p[2] for p in pieces]), run_all)
+    assert state == end_all
+
+
+def test_alarm_clears_when_the_condition_does():
+    h = 8.0
+    z = np.r_[np.zeros(100), np.full(100, 2.0), np.zeros(100)] - 0.0
+    _, alarm, _, _ = cusum(z, 0.5, h)
+    assert not alarm[:100].any()
+    assert alarm[100 + 10]  # (2 − 0.5)·6 > 8
+    assert alarm[199]
+    # Back at the healthy mean, g falls by k per sample from h: it clears after h/k samples.
+    assert alarm[200 + int(h / 0.5) - 2] and not alarm[200 + int(h / 0.5)]
+
+
+def test_cusum_beats_a_fixed_threshold_at_the_same_false_alarm_rate():
+    arl0 = 72_000.0
+    shift = 1.5
+    rng = np.random.default_rng(4)
+    h, limit = cusum_threshold(arl0, 0.5), shewhart_threshold(arl0)
+    cusum_delays, fixed_delays = [], []
+    for _ in range(100):
+        z = rng.standard_normal(2000) + shift
+        cusum_delays.append(int(np.argmax(cusum(z, 0.5, h)[1])))
+        fixed_delays.append(int(np.argmax(shewhart(z, limit))))
+    assert np.mean(cusum_delays) < 0.25 * np.mean(fixed_delays)
+
+
+def _channel(emitted: list, **overrides) -> Channel:
+    spec = ChannelSpec("test", +1, block_s=1.0, unit="u", sigma_floor=0.01, calibration_blocks=20)
+    spec = ChannelSpec(**{**spec.__dict__, **overrides})
+    return Channel(spec, 0.5, cusum_threshold(10_000, 0.5), lambda *sample: emitted.append(sample))
+
+
+def test_channel_calibrates_then_raises_with_onset_and_severity_then_clears():
+    emitted: list = []
+    channel = _channel(emitted)
+    rng = np.random.default_rng(5)
+    # 10 samples of 0.1 s per block; a shift of 0.5 (about 1.6 block sigmas) from t = 100 s to 200 s.
+    t = np.arange(0.0, 400.0, 0.1)
+    values = rng.standard_normal(t.size) + np.where((t >= 100) & (t < 200), 0.5, 0.0)
+    for ti, vi in zip(t, values, strict=True):
+        channel.add(float(ti), float(vi), 0.1)
+    (calibration,) = [s for s in emitted if s[0] == "calibration/test"]
+    assert calibration[3]["sigma"] == pytest.approx(1 / math.sqrt(10), rel=0.4)
+    alarms = [s for s in emitted if s[0] == "test"]
+    raised = alarms[0]
+    assert raised[1] == 1.0 and 100 <= raised[2] <= 130
+    assert 90 <= raised[3]["onset_s"] <= 110
+    assert raised[3]["severity"] == pytest.approx(0.5, abs=0.25)
+    assert raised[3]["confidence"] > 0.99
+    assert alarms[-1][1] == 0.0 and 200 <= alarms[-1][2] <= 260
+    assert channel.raised == 1
+
+
+def test_fuel_map_learns_a_smooth_map_and_refuses_where_it_never_was():
+    def fuel(rpm: float, pct: float) -> float:
+        return 2.0 + 0.02 * pct * rpm / 100 * (1 + 0.2 * ((rpm - 1400) / 1000) ** 2)
+
+    fuel_map = FuelMap()
+    rng = np.random.default_rng(6)
+    for rpm, pct in zip(rng.uniform(900, 2200, 5000), rng.uniform(10, 80, 5000), strict=True):
+        fuel_map.learn(rpm, pct, fuel(rpm, pct))
+    fuel_map.fit()
+    for rpm, pct in ((1000, 20), (1500, 55), (2100, 75)):
+        assert fuel_map.predict(rpm, pct) == pytest.approx(fuel(rpm, pct), rel=0.01)
+    assert fuel_map.predict(2800, 110) is None
+
+
+def test_oil_law_follows_speed_and_temperature_and_sees_a_worn_pump():
+    def pressure(rpm: float, oil: float) -> float:
+        return 360 * (rpm / 2600) ** 0.6 * math.exp(0.35 * (100 - oil) / 29)
+
+    law = OilPressureLaw()
+    rng = np.random.default_rng(7)
+    for rpm, oil in zip(rng.uniform(700, 2400, 600), rng.uniform(85, 100, 600), strict=True):
+        law.learn(rpm, oil, pressure(rpm, oil))
+    assert law.fitted
+    assert law.residual_pct(1500, 95, pressure(1500, 95)) == pytest.approx(0.0, abs=0.5)
+    assert law.residual_pct(1500, 108, 0.6 * pressure(1500, 108)) == pytest.approx(-40, abs=1.5)
+    assert law.residual_pct(1500, 130, pressure(1500, 130)) is None  # far outside what it learned
+
+
+def test_dtc_list_follows_each_ecus_dm1_by_frame_and_by_bam():
+    tracker = DtcTracker()
+    decoder = J1939Decoder()
+    decoder.raw_handlers[PGN_DM1] = lambda *args: changes.extend(tracker.on_dm1(*args))
+    changes: list = []
+
+    def send(payload: bytes, t: float, source: int = 0x00) -> None:
+        if len(payload) == 8:
+            frames = [(frame_id(PGN_DM1, source), payload)]
+        else:
+            frames = [(f.arbitration_id, f.data) for f in bam_frames(PGN_DM1, payload, source)]
+        for arbitration_id, data in frames:
+            decoder.feed(can.Message(timestamp=t, arbitration_id=arbitration_id, data=data))
+
+    amber = Lamps(amber_warning=1)
+    send(encode_dm1(Lamps(), []), 1.0)
+    send(encode_dm1(amber, [Dtc(110, 16, 1)]), 2.0)
+    send(encode_dm1(Lamps(red_stop=1, amber_warning=1), [Dtc(110, 16, 1), Dtc(100, 18, 2)]), 3.0)
+    send(encode_dm1(Lamps(), []), 1.5, source=0x03)  # another ECU with nothing to report
+    assert {(d.spn, d.fmi, d.occurrence) for d in tracker.active.values()} == {(110, 16, 1), (100, 18, 2)}
+    assert tracker.lit() == {"mil": False, "red_stop": True, "amber_warning": True, "protect": False}
+    send(encode_dm1(amber, [Dtc(100, 18, 2)]), 4.0)
+    cleared = [c for c in changes if not c.active]
+    assert [(c.dtc.spn, c.dtc.fmi, c.dtc.since_s) for c in cleared] == [(110, 16, 2.0)]
+    assert [(c.dtc.spn, c.active) for c in changes] == [(110, True), (100, True), (110, False)]
+    # A malformed DM1 (a truncated DTC) is counted, never raised, and the list stands.
+    decoder.feed(can.Message(timestamp=5.0, arbitration_id=frame_id(PGN_DM1, 0), data=bytes(8)[:2] + b"\x6e"))
+    assert tracker.counters["dm1_malformed"] == 1
+    assert len(tracker.active) == 1
