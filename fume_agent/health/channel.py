@@ -52,6 +52,11 @@ class Channel:
         self.raised = 0
         self.blocks = 0
 
+    @property
+    def quiet(self) -> bool:
+        """No evidence of a change: the CUSUM is at zero (or still calibrating)."""
+        return self._state.g == 0.0 and not self.alarm
+
     def add(self, t: float, value: float, weight_s: float) -> None:
         """One residual sample worth ``weight_s`` seconds of qualifying operation."""
         if not math.isfinite(value):

@@ -9,7 +9,7 @@ then calibrated on the blocks that follow, then watched:
 |---|---|---|---|
 | ``engine_friction`` | EEC1 torque less EEC3 nominal friction, idling free at a stop | none | friction wear |
 | ``force_balance`` | EEC1 net torque less the frozen road load's | estimator's m, C1..C3 | wear, drag |
-| ``fuel_efficiency`` | LFE1 fuel rate over a learned map of speed × torque | bilinear map | injectors |
+| ``fuel_efficiency`` | LFE1 fuel rate over a learned speed × torque map | BSFC × power, by bin | injectors |
 | ``oil_pressure`` | EFL/P1 oil pressure over a learned pump law | log-linear | pump wear |
 | ``coolant_high`` / ``coolant_low`` | ET1 coolant temperature once warm | its level | thermostat |
 
@@ -36,7 +36,7 @@ from fume_agent.health.channel import Channel, ChannelSpec
 from fume_agent.health.detectors import cusum_threshold
 from fume_agent.health.dtc import DtcTracker
 from fume_agent.health.force_balance import RoadLoad, engine_friction_residual, force_balance_residual
-from fume_agent.health.fuel import FuelMap, fuel_residual_pct
+from fume_agent.health.fuel import FuelMap
 from fume_agent.health.thermal import WARM_COOLANT_C, OilPressureLaw
 from fume_agent.pipeline import Estimate
 from fume_agent.signals import History
@@ -48,15 +48,21 @@ CUSUM_K = 0.5
 CHANNELS = (
     ChannelSpec("engine_friction", +1, block_s=5.0, unit="% ref torque", sigma_floor=0.1),
     ChannelSpec("force_balance", +1, block_s=10.0, unit="% ref torque", sigma_floor=0.3),
-    ChannelSpec("fuel_efficiency", +1, block_s=10.0, unit="%", sigma_floor=0.5),
+    # A bin's factor is learned from ten seconds of it: transients there leave it a percent or two off.
+    ChannelSpec("fuel_efficiency", +1, block_s=10.0, unit="%", sigma_floor=2.0),
     ChannelSpec("oil_pressure", -1, block_s=20.0, unit="%", sigma_floor=2.0),
-    ChannelSpec("coolant_high", +1, block_s=30.0, unit="K", sigma_floor=1.0, calibration_blocks=10),
-    ChannelSpec("coolant_low", -1, block_s=30.0, unit="K", sigma_floor=1.0, calibration_blocks=10),
+    # A working thermostat holds the coolant within a few kelvin of its level, more with the load.
+    ChannelSpec("coolant_high", +1, block_s=30.0, unit="K", sigma_floor=2.5, calibration_blocks=10),
+    ChannelSpec("coolant_low", -1, block_s=30.0, unit="K", sigma_floor=2.5, calibration_blocks=10),
 )
 
-# Force balance: the estimator's mass and resistance are frozen after this much valid excitation (its
-# mass is within 2 % by 120 s; C1 takes longer), and again as long after a payload change it reports.
+# Force balance: the estimator's mass and resistance are first taken after this much valid excitation
+# (its mass is within 2 % by 120 s), and again as long after a payload change it reports. From then on
+# the reference is the estimator as it was REFERENCE_LAG_S of excitation earlier, and it moves only
+# while the detector sees nothing: the estimator keeps learning the aerodynamic split as the speeds
+# widen, but it also takes wear into C1 over time, which the lag and the hold keep out of the reference.
 FREEZE_EXCITATION_S = 150.0
+REFERENCE_LAG_S = 120.0
 MIN_SPEED_MPS = 3.0
 MIN_NET_TORQUE_PCT = 5.0  # driving, not coasting: on overrun the engine reports no indicated torque
 GUARD_S = 0.5
@@ -117,6 +123,7 @@ class HealthMonitor:
         self._instant: dict[str, float] = {}
         self._instant_t = math.nan
         self.road_load: RoadLoad | None = None
+        self._loads: list[tuple[float, RoadLoad]] = []  # (valid excitation, the estimator's load then)
         self._payload_changes = 0.0
         self._excitation_at_change = 0.0
         self._lamps: dict[str, bool] = {}
@@ -188,13 +195,13 @@ class HealthMonitor:
             return
         fuel_map = self.fuel_map
         if not fuel_map.fitted:
-            fuel_map.learn(rpm, pct, fuel)
+            fuel_map.learn(rpm, pct - friction, fuel)
             if fuel_map.samples * 0.1 >= FUEL_FIT_S:
                 fuel_map.fit()
             return
-        predicted = fuel_map.predict(rpm, pct)
-        if predicted is not None and predicted > 0:
-            self.channels["fuel_efficiency"].add(t, fuel_residual_pct(fuel, predicted), 0.1)
+        residual = fuel_map.residual_pct(rpm, pct - friction, fuel)
+        if residual is not None:
+            self.channels["fuel_efficiency"].add(t, residual, 0.1)
 
     def _on_et1(self, t: float, v: dict[str, float | None]) -> None:
         self._oil_c = v["EngineOilTemperature1"]
@@ -259,17 +266,27 @@ class HealthMonitor:
 
     def _watch_road_load(self, excitation_s: float) -> None:
         changes = self._latest.get("payload_changes", 0.0)
+        channel = self.channels["force_balance"]
         if changes != self._payload_changes:
-            # A new payload: the frozen load no longer holds; learn it again from the new mass.
+            # A new payload: the reference no longer holds; learn it again from the new mass.
             self._payload_changes = changes
             self._excitation_at_change = excitation_s
             self.road_load = None
-            self.channels["force_balance"].restart()
-        if self.road_load is None and excitation_s - self._excitation_at_change >= FREEZE_EXCITATION_S:
-            latest = self._latest
-            self.road_load = RoadLoad(
-                latest["mass_kg"], latest["c1_n"], latest["c2_n_per_mps"], latest["c3_n_per_mps2"]
-            )
+            self._loads.clear()
+            channel.restart()
+        if excitation_s - self._excitation_at_change < FREEZE_EXCITATION_S:
+            return
+        latest = self._latest
+        load = RoadLoad(latest["mass_kg"], latest["c1_n"], latest["c2_n_per_mps"], latest["c3_n_per_mps2"])
+        if not self._loads or excitation_s > self._loads[-1][0]:
+            self._loads.append((excitation_s, load))
+        if self.road_load is None:
+            self.road_load = load
+        elif channel.quiet:
+            while len(self._loads) > 1 and self._loads[1][0] <= excitation_s - REFERENCE_LAG_S:
+                del self._loads[0]
+            if self._loads[0][0] <= excitation_s - REFERENCE_LAG_S:
+                self.road_load = self._loads[0][1]
 
     def _force_sample(self, t: float) -> None:
         load, reference = self.road_load, self.reference_torque_nm

@@ -19,7 +19,7 @@ from fume_agent.health.detectors import (
     shewhart_threshold,
 )
 from fume_agent.health.dtc import DtcTracker
-from fume_agent.health.fuel import FuelMap
+from fume_agent.health.fuel import BIN_SAMPLES, FuelMap
 from fume_agent.health.thermal import OilPressureLaw
 from fume_hil.j1939.dm1 import Dtc, Lamps, encode_dm1
 from fume_hil.j1939.ids import PGN_DM1, frame_id
@@ -127,18 +127,22 @@ def test_channel_calibrates_then_raises_with_onset_and_severity_then_clears():
     assert channel.raised == 1
 
 
-def test_fuel_map_learns_a_smooth_map_and_refuses_where_it_never_was():
-    def fuel(rpm: float, pct: float) -> float:
-        return 2.0 + 0.02 * pct * rpm / 100 * (1 + 0.2 * ((rpm - 1400) / 1000) ** 2)
+def test_fuel_map_learns_a_smooth_map_then_each_bin_its_factor_and_sees_worn_injectors():
+    def fuel(rpm: float, pct: float, worn: float = 1.0) -> float:
+        return 0.5 + 0.002 * rpm + worn * 0.02 * pct * rpm / 100 * (1 + 0.3 / (pct / 100 + 0.05))
 
     fuel_map = FuelMap()
     rng = np.random.default_rng(6)
-    for rpm, pct in zip(rng.uniform(900, 2200, 5000), rng.uniform(10, 80, 5000), strict=True):
+    for rpm, pct in zip(rng.uniform(900, 1600, 3000), rng.uniform(10, 50, 3000), strict=True):
         fuel_map.learn(rpm, pct, fuel(rpm, pct))
     fuel_map.fit()
-    for rpm, pct in ((1000, 20), (1500, 55), (2100, 75)):
-        assert fuel_map.predict(rpm, pct) == pytest.approx(fuel(rpm, pct), rel=0.01)
-    assert fuel_map.predict(2800, 110) is None
+    assert fuel_map.predict(1200, 30) == pytest.approx(fuel(1200, 30), rel=0.02)
+    # Far from the fit (motorway speed, high load) a bin first learns its factor, then judges.
+    for _ in range(BIN_SAMPLES):
+        assert fuel_map.residual_pct(2150, 85, fuel(2150, 85)) is None
+    assert fuel_map.residual_pct(2150, 85, fuel(2150, 85)) == pytest.approx(0.0, abs=1e-9)
+    excess = 100 * (fuel(2150, 85, worn=1.05) / fuel(2150, 85) - 1)
+    assert fuel_map.residual_pct(2150, 85, fuel(2150, 85, worn=1.05)) == pytest.approx(excess, abs=0.01)
 
 
 def test_oil_law_follows_speed_and_temperature_and_sees_a_worn_pump():
