@@ -9,7 +9,7 @@ never raised.
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Collection, Mapping
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -90,6 +90,8 @@ class J1939Decoder:
                 message.name, message.length, signals, wanted is None or message.name in wanted
             )
         self.bam = BamReceiver()
+        # --- hook: groups outside the DBC (DM1) go, as payload bytes, to whoever parses them itself.
+        self.raw_handlers: dict[int, Callable[[int, float, bytes], None]] = {}
         self._routes: dict[int, _Route] = {}
         # The per-frame outcomes are plain ints (a Counter update costs more than the rest of a
         # frame's routing); the rare ones go to the Counter. ``counters`` merges them.
@@ -130,8 +132,7 @@ class J1939Decoder:
         if pgn == PGN_TP_DT:
             done = self.bam.on_dt(source, bytes(data), frame.timestamp)
             return None if done is None else self._decode(done.pgn, done.source, done.timestamp, done.data)
-        self._other["network_management" if pgn in NETWORK_MANAGEMENT else "unknown_pgn"] += 1
-        return None
+        return self._decode(pgn, source, frame.timestamp, data)  # outside the DBC: a raw handler, or counted
 
     def _route(self, arbitration_id: int) -> _Route:
         fid = split_id(arbitration_id)
@@ -144,6 +145,12 @@ class J1939Decoder:
     def _decode(self, pgn: int, source: int, timestamp: float, data: bytes | bytearray) -> Decoded | None:
         layout = self._index.get(pgn)
         if layout is None:
+            # --- hook: raw_handlers (see __init__)
+            raw = self.raw_handlers.get(pgn)
+            if raw is not None:
+                raw(source, timestamp, bytes(data))
+                return None
+            # --- end of hook
             self._other["network_management" if pgn in NETWORK_MANAGEMENT else "unknown_pgn"] += 1
             return None
         if len(data) != layout.length:

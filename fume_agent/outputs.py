@@ -1,8 +1,10 @@
-"""Where the agent's estimates and advice go: zenoh, JSON Lines files and Rerun, each through one sink."""
+"""Where the agent's estimates, advice and health samples go: zenoh, JSON Lines files and Rerun, each
+through one sink."""
 
 from __future__ import annotations
 
 import sys
+from typing import Any
 
 from fume_agent.economy.advisors import Advice
 from fume_agent.economy.monitor import TripSummary
@@ -65,6 +67,21 @@ class AdviceSink:
             best_l_per_100km=round(trip.per_100km(trip.best_l), 3),
             savings_l={kind: round(litres, 4) for kind, litres in trip.savings_l.items()},
         )
+
+    def close(self) -> None:
+        self.publisher.close()
+
+
+class HealthSink:
+    """Alarms, residuals, trouble codes and lamps, as ``health/<name>`` samples."""
+
+    def __init__(self, publisher: StreamPublisher, rerun: RerunLog) -> None:
+        self.publisher = publisher
+        self.rerun = rerun
+
+    def __call__(self, name: str, value: float, t_sim: float, extra: dict[str, Any]) -> None:
+        self.publisher.publish(name, value, t_sim, **extra)
+        self.rerun.scalar(f"health/{name}", extra.get("t_ref", t_sim), value)
 
     def close(self) -> None:
         self.publisher.close()

@@ -13,9 +13,12 @@ import can
 from fume_agent.decoder import J1939Decoder
 from fume_agent.economy.monitor import WANTED_GROUPS as ECONOMY_GROUPS
 from fume_agent.economy.monitor import EconomyMonitor
+from fume_agent.health import WANTED_GROUPS as HEALTH_GROUPS
+from fume_agent.health import HealthConfig, HealthMonitor, merge_wanted
 from fume_agent.installations import installation
-from fume_agent.outputs import AdviceSink, EstimateSink
+from fume_agent.outputs import AdviceSink, EstimateSink, HealthSink
 from fume_agent.pipeline import WANTED_GROUPS, Estimate, Pipeline
+from fume_hil.j1939.ids import PGN_DM1
 from fume_hil.streams import StreamPublisher, add_zenoh_arguments, open_session_from_args
 from fume_hil.viz import RerunLog, add_rerun_arguments
 
@@ -25,6 +28,9 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--vehicle-id", help="zenoh vehicle id (default: the installation's name)")
     parser.add_argument("--estimates", type=Path, help="write estimates to a JSON Lines file")
     parser.add_argument("--advice", type=Path, help="write fuel-economy advice to a JSON Lines file")
+    parser.add_argument(
+        "--health", type=Path, help="write health samples (alarms, residuals, DTCs) to a JSON Lines file"
+    )
     parser.add_argument("--driveline-efficiency", type=float, help="override the installation's value")
     parser.add_argument("--prior-mass-kg", type=float, help="override the installation's value")
     parser.add_argument(
@@ -41,7 +47,8 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 class AgentRun:
-    """Decoder → pipeline → sinks, with the zenoh session and files opened and closed in one place."""
+    """Decoder → pipeline and health monitor → sinks, with the zenoh session and files opened and closed
+    in one place. The monitor sees every decoded group, every DM1 and every estimate."""
 
     def __init__(
         self, args: argparse.Namespace, run_name: str, live: bool = False, rerun: RerunLog | None = None
@@ -72,16 +79,24 @@ class AgentRun:
             quiet=args.quiet,
         )
         self.economy = EconomyMonitor(config.driveline_efficiency, self.advice)
-        self.decoder = J1939Decoder(wanted=_merged(WANTED_GROUPS, ECONOMY_GROUPS))
+        self.health_sink = HealthSink(
+            StreamPublisher(args.vehicle_id, "health", self.session, args.health), self.sink.rerun
+        )
+        self.health = HealthMonitor(
+            self.health_sink, HealthConfig(config.driveline_efficiency, config.wheel_rotating_mass_kg)
+        )
+        self.decoder = J1939Decoder(wanted=merge_wanted(WANTED_GROUPS, ECONOMY_GROUPS, HEALTH_GROUPS))
+        self.decoder.raw_handlers[PGN_DM1] = self.health.on_dm1
         self.pipeline = Pipeline(self._emit, config)
         self.quiet = args.quiet
 
     def _emit(self, estimate: Estimate) -> None:
         self.sink(estimate)
         self.economy.on_estimate(estimate)
+        self.health.on_estimate(estimate)
 
     def consume(self, frames: Iterable[can.Message | None]) -> None:
-        decoder, pipeline, economy = self.decoder, self.pipeline, self.economy
+        decoder, pipeline, economy, health = self.decoder, self.pipeline, self.economy, self.health
         for frame in frames:
             if frame is None:
                 continue
@@ -89,12 +104,14 @@ class AgentRun:
             if group is not None:
                 pipeline.on_group(group)
                 economy.on_group(group)
+                health.on_group(group)
 
     def close(self) -> None:
         self.pipeline.finish()
         self.trip = self.economy.finish()
         self.advice.summary(self.trip, self.economy.last_t)
         self.advice.close()
+        self.health_sink.close()
         self.sink.close()
         if self._own_rerun:
             self.sink.rerun.close()
@@ -126,13 +143,5 @@ class AgentRun:
                 line += " (accelerometer mis-oriented: not used)"
             lines.append(f"{line}; grade from {grade_source}")
         lines.append(f"advice given {self.advice.count}; {self.trip.describe()}")
+        lines.append(self.health.describe())
         return "\n".join(lines)
-
-
-def _merged(*wanted: dict[str, tuple[str, ...]]) -> dict[str, tuple[str, ...]]:
-    """One decoder mapping with every consumer's signals of each group."""
-    merged: dict[str, set[str]] = {}
-    for mapping in wanted:
-        for group, signals in mapping.items():
-            merged.setdefault(group, set()).update(signals)
-    return {group: tuple(sorted(signals)) for group, signals in merged.items()}
