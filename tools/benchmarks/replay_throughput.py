@@ -1,5 +1,9 @@
 """Benchmark: the agent's replay throughput (decode + estimation), against baselines measured in the
-same run on the same recording: reading the log alone, and reading plus J1939 decoding.
+same run on the same recording: reading the log alone, and reading plus J1939 decoding; and the whole
+agent as ``fume-agent replay`` runs it (with the health and economy monitors).
+
+Rates are frames per second of this process's CPU time, so that other work on a shared machine
+(which only takes the CPU away) does not count against the code.
 
     python -m tools.benchmarks.replay_throughput [--cycle hhddt_transient] [--duration S] [--repeat N]
 
@@ -19,16 +23,22 @@ from pathlib import Path
 
 from fume_agent.bus_input import recorded_frames
 from fume_agent.decoder import J1939Decoder
-from fume_agent.pipeline import WANTED_GROUPS, Pipeline
+from fume_agent.economy.monitor import WANTED_GROUPS as ECONOMY_GROUPS
+from fume_agent.economy.monitor import EconomyMonitor
+from fume_agent.health import WANTED_GROUPS as HEALTH_GROUPS
+from fume_agent.health import HealthConfig, HealthMonitor, merge_wanted
+from fume_agent.installations import installation
+from fume_agent.pipeline import WANTED_GROUPS, Estimate, Pipeline
+from fume_hil.j1939.ids import PGN_DM1
 from tools.processes import record_afap
 
 
 def _timed(label: str, work: Callable[[], int], repeat: int) -> float:
     elapsed = math.inf
     for _ in range(repeat):
-        started = time.perf_counter()
+        started = time.process_time()
         count = work()
-        elapsed = min(elapsed, time.perf_counter() - started)
+        elapsed = min(elapsed, time.process_time() - started)
     rate = count / elapsed
     print(f"  {label:<34} {count:>8} frames in {elapsed:6.2f} s = {rate:>10,.0f} frames/s", flush=True)
     return rate
@@ -66,14 +76,39 @@ def main(argv: list[str] | None = None) -> int:
             pipeline.finish()
             return decoder.counters["frames"]
 
+        def with_monitors() -> int:
+            config = installation("lmtv")
+            decoder = J1939Decoder(wanted=merge_wanted(WANTED_GROUPS, ECONOMY_GROUPS, HEALTH_GROUPS))
+            health = HealthMonitor(
+                lambda *sample: None, HealthConfig(config.driveline_efficiency, config.wheel_rotating_mass_kg)
+            )
+            economy = EconomyMonitor(config.driveline_efficiency, lambda advice: None)
+            decoder.raw_handlers[PGN_DM1] = health.on_dm1
+
+            def emit(estimate: Estimate) -> None:
+                economy.on_estimate(estimate)
+                health.on_estimate(estimate)
+
+            pipeline = Pipeline(emit, config)
+            for frame in recorded_frames(log):
+                group = decoder.feed(frame)
+                if group is not None:
+                    pipeline.on_group(group)
+                    economy.on_group(group)
+                    health.on_group(group)
+            pipeline.finish()
+            economy.finish()
+            return decoder.counters["frames"]
+
         read = _timed("read the log (baseline)", read_only, args.repeat)
         decode = _timed("read + J1939 decode", read_and_decode, args.repeat)
         agent = _timed("read + decode + estimation (agent)", full_agent, args.repeat)
+        whole = _timed("... + health and economy monitors", with_monitors, args.repeat)
         bus_rate = read_only() / args.duration
     print(
         f"agent replay: {agent:,.0f} frames/s = {agent / read:.2f} x log reading, "
         f"{agent / decode:.2f} x decoding alone; {agent / bus_rate:.0f}x real time for this bus "
-        f"({bus_rate:.0f} frames/s)"
+        f"({bus_rate:.0f} frames/s); with the monitors {whole:,.0f} frames/s ({whole / agent:.2f} x)"
     )
     return 0
 
