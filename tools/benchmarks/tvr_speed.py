@@ -7,6 +7,9 @@ Figures, each against a baseline measured in the same run:
   of the same functional, found by an independent solver: Newton's method with the exact Hessian
   (pentadiagonal too) and a backtracking line search, run to machine precision (floor: within 5 %).
 
+Times are this process's CPU seconds (all its threads), so other work on a shared machine does not
+count against the code.
+
     python -m tools.benchmarks.tvr_speed
 """
 
@@ -82,18 +85,18 @@ def _dense_iterations(y: np.ndarray, dt: float, alpha: float, eps: float, iterat
         d2[j, j : j + 3] = (1.0, -2.0, 1.0)
     c, e = alpha / dt**2, eps * dt**4
     s = y.copy()
-    started = time.perf_counter()
+    started = time.process_time()
     for _ in range(iterations):
         w = c / np.sqrt((d2 @ s) ** 2 + e)
         s = np.linalg.solve(np.eye(n) + d2.T @ (w[:, None] * d2), y)
-    return (time.perf_counter() - started) / iterations
+    return (time.process_time() - started) / iterations
 
 
 def main() -> int:
     accel, y = _signal(N)
-    started = time.perf_counter()
+    started = time.process_time()
     result = tvr_diff(y, DT)
-    elapsed = time.perf_counter() - started
+    elapsed = time.process_time() - started
     print(
         f"  tvr_diff, {N:,} samples: {elapsed:.3f} s, {result.iterations} iterations, "
         f"converged {result.converged}"
@@ -111,9 +114,9 @@ def main() -> int:
     banded_per_iteration = 0.0
     repeats = 5
     for _ in range(repeats):
-        started = time.perf_counter()
+        started = time.process_time()
         tvr_diff(y_small, DT, max_iter=small.iterations, tol=1e-300)
-        banded_per_iteration += (time.perf_counter() - started) / small.iterations / repeats
+        banded_per_iteration += (time.process_time() - started) / small.iterations / repeats
     dense_per_iteration = _dense_iterations(y_small, DT, DEFAULT_ALPHA, DEFAULT_EPS, 3)
     print(
         f"TVR on {N:,} samples in {elapsed:.3f} s (floor 0.3 s: {elapsed / 0.3:.2f} of it); "
