@@ -26,7 +26,7 @@ import numpy as np
 
 from bus_profiles import load_database
 from fume_agent.bus_input import recorded_frames
-from fume_agent.commands._common import AgentRun
+from fume_agent.commands._common import AgentRun, add_common_arguments
 from fume_agent.decoder import Decoded, J1939Decoder
 from fume_hil.can_bits import extended_frame_bits
 from fume_hil.dashboard import BUS_STATS, ECONOMY, OPERATING_POINT
@@ -181,19 +181,11 @@ def _paced(
 
 
 def _agent_args(vehicle: str) -> argparse.Namespace:
-    """The offline agent's options: ``fume-agent replay``'s defaults, nothing published."""
-    return argparse.Namespace(
-        vehicle=vehicle,
-        vehicle_id=None,
-        estimates=None,
-        advice=None,
-        driveline_efficiency=None,
-        prior_mass_kg=None,
-        mass_filter=None,
-        no_accelerometer=False,
-        quiet=True,
-        no_zenoh=True,
-    )
+    """The offline agent's options: ``fume-agent``'s own defaults (so new options need nothing here),
+    nothing published."""
+    parser = argparse.ArgumentParser()
+    add_common_arguments(parser)
+    return parser.parse_args(["--vehicle", vehicle, "--no-zenoh", "--quiet"])
 
 
 def run(args: argparse.Namespace) -> int:
