@@ -317,14 +317,16 @@ class Pipeline:
     def _estimate(self, rows: list[tuple[float, float, float, float, float, bool]]) -> None:
         t, accel, speed, grade, force, valid = (np.array(column) for column in zip(*rows, strict=True))
         phi = regressor(np.nan_to_num(force), speed, None if self.joint_grade else np.sin(np.arctan(grade)))
-        tracks = {kind: f.update(phi, accel, valid.astype(bool)) for kind, f in self._filters.items()}
-        self.samples += len(t)
-        self.accepted += int(valid.sum())
-        estimate = physical(self._filters[self.primary_filter].state, self.config.wheel_rotating_mass_kg)
-        offset, offset_sigma = (0.0, 0.0) if self.joint_grade else self._accelerometer_offset(estimate)
         if self.joint_grade:
+            tracks = self._update_filters(phi, accel, valid)
+            estimate = physical(self._filters[self.primary_filter].state, self.config.wheel_rotating_mass_kg)
+            offset, offset_sigma = 0.0, 0.0
             grade, grade_sigma = self._joint_grade(tracks[self.primary_filter][:, 4], estimate)
         else:
+            # The grade needs only the offset, known from the filters as they were: publish it before
+            # updating them (live, this is the frame-to-estimate latency).
+            before = physical(self._filters[self.primary_filter].state, self.config.wheel_rotating_mass_kg)
+            offset, offset_sigma = self._accelerometer_offset(before)
             # The grade filter's grade, less the mounting offset it could not tell from road.
             grade = np.tan(np.arcsin(np.clip(np.sin(np.arctan(grade)) - offset / G, -0.95, 0.95)))
             filter_sigma = [self.grade_sigma.at(ti + SMOOTHING_LAG_S) or math.nan for ti in t.tolist()]
@@ -336,10 +338,18 @@ class Pipeline:
             self.emit(Estimate("accel_mps2", ai, newest, ti))
             self.emit(Estimate("speed_mps", vi, newest, ti))
             self.emit(Estimate("grade", gi, newest, ti, (gi - 1.96 * si, gi + 1.96 * si)))
+        if not self.joint_grade:
+            self._update_filters(phi, accel, valid)
+            estimate = physical(self._filters[self.primary_filter].state, self.config.wheel_rotating_mass_kg)
         self._emit_parameters(float(t[-1]), estimate, offset, offset_sigma)
         if not self.joint_grade and misoriented(self._orientation):
             # Its readings would only mislead grade and mass: carry on as a bus without one.
             self._start_filters(joint_grade=True)
+
+    def _update_filters(self, phi: np.ndarray, accel: np.ndarray, valid: np.ndarray) -> dict[str, np.ndarray]:
+        self.samples += len(accel)
+        self.accepted += int(valid.sum())
+        return {kind: f.update(phi, accel, valid.astype(bool)) for kind, f in self._filters.items()}
 
     def _joint_grade(self, w: np.ndarray, estimate: PhysicalEstimate) -> tuple[np.ndarray, np.ndarray]:
         """Grade and its deviation from the joint filter's g·sin α track.

@@ -49,7 +49,7 @@ class RerunLog:
         self._recording = recording
         self._times: defaultdict[str, list[float]] = defaultdict(list)
         self._values: defaultdict[str, list[float]] = defaultdict(list)
-        self._flushed_at = time.monotonic()
+        self._since: dict[str, float] = {}  # when each entity's buffer got its first sample
         self.viewer_url: str | None = None
 
     @classmethod
@@ -87,14 +87,21 @@ class RerunLog:
     def scalar(self, entity: str, t: float, value: float) -> None:
         if self._recording is None:
             return
+        now = time.monotonic()
         times = self._times[entity]
+        if not times:
+            self._since[entity] = now
         times.append(t)
         self._values[entity].append(value)
         if len(times) >= FLUSH_EVERY:
             self._flush_entity(entity)
-        elif (now := time.monotonic()) - self._flushed_at > FLUSH_AFTER_S:
-            self._flushed_at = now
-            self.flush()
+            return
+        # The buffer waiting longest (the first in insertion order) goes out once it is FLUSH_AFTER_S
+        # old, one per call: a live viewer lags about that much, and no single call pays for flushing
+        # every entity at once (sixty take ~17 ms, a latency spike in the agent's frame loop).
+        oldest = next(iter(self._times))
+        if now - self._since[oldest] > FLUSH_AFTER_S:
+            self._flush_entity(oldest)
 
     def points(self, entity: str, times: np.ndarray, positions: np.ndarray, colors: np.ndarray) -> None:
         """One 2D point per time (``positions`` n×2, ``colors`` n×3 or n×4 uint8), sent as columns."""
@@ -113,6 +120,7 @@ class RerunLog:
         import rerun as rr
 
         times, values = self._times.pop(entity, []), self._values.pop(entity, [])
+        self._since.pop(entity, None)
         if times:
             rr.send_columns(
                 entity,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import signal
 import threading
 import time
@@ -32,6 +33,11 @@ def run(args: argparse.Namespace) -> int:
         timer.daemon = True
         timer.start()
     agent = AgentRun(args, run_name=f"live-{int(time.time())}", live=True)
+    # Frames make short-lived objects and no cycles worth chasing, while the histories hold many
+    # long-lived ones: a full collector pass over those is a latency spike of several milliseconds.
+    gc.collect()
+    gc.freeze()
+    gc.set_threshold(200_000, 50, 100)
     try:
         agent.consume(live_frames(args.bus, stop))
     finally:
