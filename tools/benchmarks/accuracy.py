@@ -24,9 +24,6 @@ import math
 import subprocess
 import sys
 import tempfile
-import time
-from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +31,7 @@ import numpy as np
 from bus_profiles import load_bus_profile
 from emulator.vehicles import load_vehicle
 from fume_hil.streams import Sample, read_jsonl
+from tools.benchmarks import run_cases
 from tools.processes import record_afap
 from tools.scoring import (
     by_name,
@@ -151,24 +149,6 @@ def offset_case(vehicle: str, offset_mps2: float, folder: str) -> dict[str, floa
     }
 
 
-def _run_all(
-    label: str, work: Callable[..., dict[str, float | str]], cases: list[tuple], folder: str, jobs: int
-) -> list[dict[str, float | str]]:
-    results = []
-    started = time.perf_counter()
-    with ProcessPoolExecutor(jobs) as pool:
-        futures = {pool.submit(work, *case, folder): case for case in cases}
-        for done, future in enumerate(as_completed(futures), 1):
-            try:
-                results.append(future.result())
-                name = results[-1]["case"]
-            except subprocess.CalledProcessError as err:  # one broken case must not hide the others
-                name = f"{futures[future]} FAILED: {err.stderr.decode(errors='replace').strip()[-300:]}"
-            elapsed = time.perf_counter() - started
-            print(f"  {label} [{done}/{len(cases)}] {name}  ({elapsed:.0f} s)", file=sys.stderr, flush=True)
-    return sorted(results, key=lambda r: str(r["case"]))
-
-
 def _print_table(results: list[dict[str, float | str]]) -> None:
     if not results:
         return
@@ -211,9 +191,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     offset_cases = list(itertools.product(VEHICLES, OFFSETS_MPS2[:1] if args.quick else OFFSETS_MPS2))
     with tempfile.TemporaryDirectory() as folder:
-        matrix = _run_all("matrix", matrix_case, matrix_cases, folder, args.jobs)
-        payload = _run_all("payload", payload_case, payload_cases, folder, args.jobs)
-        offsets = _run_all("offset", offset_case, offset_cases, folder, args.jobs)
+        matrix = run_cases("matrix", matrix_case, matrix_cases, folder, args.jobs)
+        payload = run_cases("payload", payload_case, payload_cases, folder, args.jobs)
+        offsets = run_cases("offset", offset_case, offset_cases, folder, args.jobs)
     for table in (matrix, payload, offsets):
         _print_table(table)
         print()

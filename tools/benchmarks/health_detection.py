@@ -20,15 +20,13 @@ import math
 import subprocess
 import sys
 import tempfile
-import time
-from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from emulator.vehicles import load_vehicle
 from fume_agent.health.detectors import shewhart_threshold
 from fume_agent.health.monitor import CHANNELS, CUSUM_K, FALSE_ALARM_MARGIN, HORIZON_S
 from fume_hil.streams import Sample, read_jsonl
+from tools.benchmarks import run_cases
 from tools.health_scoring import ALARMS, alarm_time, detection, driving_seconds, false_alarms
 from tools.processes import record_afap
 from tools.scoring import by_name
@@ -124,24 +122,6 @@ def healthy_case(vehicle: str, cycle: str, share: float, folder: str) -> dict[st
     return result
 
 
-def _run_all(
-    label: str, work: Callable[..., dict[str, float | str]], cases: list[tuple], folder: str, jobs: int
-):
-    results = []
-    started = time.perf_counter()
-    with ProcessPoolExecutor(jobs) as pool:
-        futures = {pool.submit(work, *case, folder): case for case in cases}
-        for done, future in enumerate(as_completed(futures), 1):
-            try:
-                results.append(future.result())
-                name = results[-1]["case"]
-            except subprocess.CalledProcessError as err:  # one broken case must not hide the others
-                name = f"{futures[future]} FAILED: {err.stderr.decode(errors='replace').strip()[-300:]}"
-            elapsed = time.perf_counter() - started
-            print(f"  {label} [{done}/{len(cases)}] {name}  ({elapsed:.0f} s)", file=sys.stderr, flush=True)
-    return sorted(results, key=lambda r: str(r["case"]))
-
-
 def _print_table(results: list[dict[str, float | str]], total: bool) -> None:
     if not results:
         return
@@ -168,8 +148,8 @@ def main(argv: list[str] | None = None) -> int:
         file=sys.stderr,
     )
     with tempfile.TemporaryDirectory() as folder:
-        faults = _run_all("fault", fault_case, list(itertools.product(FAULTS, VEHICLES)), folder, args.jobs)
-        healthy = _run_all(
+        faults = run_cases("fault", fault_case, list(itertools.product(FAULTS, VEHICLES)), folder, args.jobs)
+        healthy = run_cases(
             "healthy", healthy_case, list(itertools.product(VEHICLES, cycles, shares)), folder, args.jobs
         )
     _print_table(faults, total=False)
