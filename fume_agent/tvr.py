@@ -127,7 +127,7 @@ def tvr_diff(
     floor_sq = y.size * ABSOLUTE_SCALE**2
     # Lower band storage of the pentadiagonal matrix: row 0 diagonal, row 1 first and row 2
     # second sub-diagonal.  The tails of rows 1-2 are padding and stay zero.
-    ab = np.zeros((3, y.size))
+    ab = np.zeros((3, y.size), order="F")  # LAPACK's layout: f2py would copy a C-ordered one each call
     # D2ᵀ W D2 = Σ_j w_j v_j v_jᵀ with v_j = e_j - 2 e_{j+1} + e_{j+2}: diagonal 1 + w_i + 4 w_{i-1} + w_{i-2}
     # (added in that order), first sub-diagonal -2 (w_i + w_{i-1}), second w_i. With w padded by two
     # zeros either side (w_j at j + 2) each band is a sum of whole shifted copies: fewer array operations
@@ -152,7 +152,9 @@ def tvr_diff(
         s = s_new
         # Relative to the signal, but never to less than ABSOLUTE_SCALE per sample: a truck at rest
         # has s ≈ 0, where a purely relative rule could never be met.
-        relative_change_sq = (step @ step) / max(s @ s, floor_sq)
+        # numpy's own reductions, not `@`: OpenBLAS threads a long dot product, and its idle threads
+        # then spin through the single-threaded banded solve, doubling the CPU time on 100k samples.
+        relative_change_sq = np.square(step).sum() / max(np.square(s).sum(), floor_sq)
         if progress is not None:
             progress(k, relative_change_sq**0.5)
         if relative_change_sq <= tol * tol:
