@@ -39,7 +39,7 @@ from fume_agent.estimators.offset import (
 )
 from fume_agent.estimators.payload import FILTER_KINDS, FilterKind, PayloadAwareFilter
 from fume_agent.signals import FrictionCurve, History
-from fume_agent.tvr import tvr_window_init, tvr_window_update
+from fume_agent.tvr import Method, tvr_window_init, tvr_window_update
 
 G = 9.80665
 SPEED_PERIOD_S = 0.1  # CCVS1
@@ -83,6 +83,10 @@ class AgentConfig:
     # Each window starts from the last one's solution, so a looser stop than the batch default
     # costs nothing in accuracy and bounds the tail of the solve time (latency).
     tvr_tol: float = 1e-6
+    # Live, Newton's quadratic convergence from those warm starts: the same estimates with a third of
+    # lagged diffusivity's tail (p99 2.7 -> 1.0 ms per solve), which is the latency's tail. Over a
+    # recording lagged diffusivity's cheaper iterations win (68,000 against 63,000 frames/s).
+    tvr_method: Method = "lagged_diffusivity"
     # The filter whose estimates are published as mass_kg, c1_n, ...; the other's mass goes out
     # as mass_kg/<kind> for comparison. Without an accelerometer only the Kalman filter can follow
     # the grade, so it is used whatever this says.
@@ -254,6 +258,7 @@ class Pipeline:
             alpha=self.config.tvr_alpha,
             tol=self.config.tvr_tol,
             solve_each_sample=False,
+            method=self.config.tvr_method,
         )
         self._speed_t.clear()
         self._speed_v.clear()

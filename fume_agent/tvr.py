@@ -45,6 +45,7 @@ per 10 Hz sample.
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -59,6 +60,7 @@ DEFAULT_TOL = 3e-7
 ABSOLUTE_SCALE = 1.0  # in the unit of y (m/s for speed): the stopping rule's floor for signals near zero
 DEFAULT_WINDOW_S = 10.0
 DEFAULT_LAG_S = 1.5
+Method = Literal["lagged_diffusivity", "newton"]
 _MIN_SAMPLES = 5  # below this the second-order end formulas and D2 have nothing to act on
 
 
@@ -83,6 +85,23 @@ def _check_params(dt: float, alpha: float, eps: float, max_iter: int, tol: float
         raise ValueError(f"tol must be > 0, got {tol}")
 
 
+def _check_method(method: str) -> None:
+    if method not in _ITERATIONS:
+        raise ValueError(f"method must be one of {', '.join(_ITERATIONS)}, got {method!r}")
+
+
+def _gradient_at(s: np.ndarray, index: np.ndarray, dt: float) -> np.ndarray:
+    """``np.gradient(s, dt, edge_order=2)[index]`` without computing the rest."""
+    inner = np.clip(index, 1, s.size - 2)
+    result = (s[inner + 1] - s[inner - 1]) / (2.0 * dt)
+    first, last = index == 0, index == s.size - 1
+    if first.any():
+        result[first] = (-1.5 * s[0] + 2.0 * s[1] - 0.5 * s[2]) / dt
+    if last.any():
+        result[last] = (0.5 * s[-3] - 2.0 * s[-2] + 1.5 * s[-1]) / dt
+    return result
+
+
 def _as_signal(name: str, x: ArrayLike) -> np.ndarray:
     arr = np.asarray(x, dtype=float)
     if arr.ndim != 1:
@@ -101,65 +120,155 @@ def tvr_diff(
     tol: float = DEFAULT_TOL,
     initial: ArrayLike | None = None,
     progress: Callable[[int, float], None] | None = None,
+    method: Method = "lagged_diffusivity",
 ) -> TvrResult:
     """TV-regularized derivative of uniformly sampled ``y`` (period ``dt`` s).
 
-    Iterates lagged diffusivity from ``s_0 = initial`` (default ``y``; a previous window's solution
-    is a far better start, which the streaming variant uses; ``progress(iteration, relative_change)``
-    is called after each iteration, for long batch runs) until ``‖s_{k+1} - s_k‖ <= tol ‖s_{k+1}‖`` or
-    ``max_iter``; ``converged`` is False in the latter case and the last iterate is returned.
-    The derivative is ``np.gradient(s, dt, edge_order=2)``: centred inside, second-order
-    one-sided at the ends, so it is aligned with the input samples.
+    Iterates from ``s_0 = initial`` (default ``y``; a previous window's solution is a far better
+    start, which the streaming variant uses; ``progress(iteration, relative_change)`` is called after
+    each iteration, for long batch runs) until ``‖s_{k+1} - s_k‖ <= tol ‖s_{k+1}‖`` or ``max_iter``;
+    ``converged`` is False in the latter case and the last iterate is returned.  ``method``:
+
+    - ``"lagged_diffusivity"`` (Chartrand's): each step solves ``(I + c D2ᵀ W D2) s = y``. Every step
+      lowers J from any start, but convergence is linear, slow where the jerk is near sqrt(ε).
+    - ``"newton"``: the same functional's exact Hessian ``I + c D2ᵀ W³ε D2`` (pentadiagonal too)
+      with a backtracking line search. Quadratic near the minimiser: from a warm start it needs a
+      tenth of the tail iterations of lagged diffusivity, at ~1.6 times the cost of each.
+
+    The derivative is ``np.gradient(s, dt, edge_order=2)``: centred inside, second-order one-sided
+    at the ends, so it is aligned with the input samples.
     """
     y = _as_signal("y", y)
     if y.size < _MIN_SAMPLES:
         raise ValueError(f"y needs at least {_MIN_SAMPLES} samples, got {y.size}")
     _check_params(dt, alpha, eps, max_iter, tol)
-
-    c = alpha / dt**2
-    e = eps * dt**4
+    _check_method(method)
     s = y if initial is None else _as_signal("initial", initial)
     if s.size != y.size:
         raise ValueError(f"initial must have the length of y ({y.size}), got {s.size}")
-    # LAPACK's banded Cholesky solver straight away: scipy's solveh_banded wrapper costs more
-    # than the O(n) solve itself on the short windows of the streaming variant.
-    (pbsv,) = get_lapack_funcs(("pbsv",), (y,))
-    floor_sq = y.size * ABSOLUTE_SCALE**2
-    # Lower band storage of the pentadiagonal matrix: row 0 diagonal, row 1 first and row 2
-    # second sub-diagonal.  The tails of rows 1-2 are padding and stay zero.
-    ab = np.zeros((3, y.size), order="F")  # LAPACK's layout: f2py would copy a C-ordered one each call
-    # D2ᵀ W D2 = Σ_j w_j v_j v_jᵀ with v_j = e_j - 2 e_{j+1} + e_{j+2}: diagonal 1 + w_i + 4 w_{i-1} + w_{i-2}
-    # (added in that order), first sub-diagonal -2 (w_i + w_{i-1}), second w_i. With w padded by two
-    # zeros either side (w_j at j + 2) each band is a sum of whole shifted copies: fewer array operations
-    # on these short windows than adding into slices, and bit for bit the same (adding a zero pad and
-    # scaling by a power of two are exact).
-    padded = np.zeros(y.size + 2)
-    w = padded[2:-2]
-    diagonal, first, second = ab[0], ab[1, :-1], ab[2, :-2]
-    for k in range(1, max_iter + 1):
-        d2 = s[2:] - 2.0 * s[1:-1] + s[:-2]
-        np.divide(c, np.sqrt(d2 * d2 + e), out=w)
+    s, iterations, converged = _ITERATIONS[method](y, s, alpha / dt**2, eps * dt**4, max_iter, tol, progress)
+    return TvrResult(np.gradient(s, dt, edge_order=2), s, iterations, converged)
+
+
+class _Pentadiagonal:
+    """``I + D2ᵀ diag(w) D2`` in LAPACK's lower band storage, refilled in place for each new ``w``.
+
+    D2ᵀ W D2 = Σ_j w_j v_j v_jᵀ with v_j = e_j - 2 e_{j+1} + e_{j+2}: diagonal 1 + w_i + 4 w_{i-1} +
+    w_{i-2} (added in that order), first sub-diagonal -2 (w_i + w_{i-1}), second w_i. With ``w``
+    padded by two zeros either side each band is a sum of whole shifted copies: fewer array
+    operations on the short windows of the streaming variant than adding into slices, and bit for
+    bit the same (adding a zero pad and scaling by a power of two are exact).
+    """
+
+    def __init__(self, y: np.ndarray) -> None:
+        # LAPACK's banded Cholesky solver straight away: scipy's solveh_banded wrapper costs more
+        # than the O(n) solve itself on short windows. Fortran order, or f2py copies ``ab`` each call.
+        (self._pbsv,) = get_lapack_funcs(("pbsv",), (y,))
+        self._ab = np.zeros((3, y.size), order="F")  # rows: diagonal, sub-diagonals (tails stay zero)
+        self._padded = np.zeros(y.size + 2)
+        self.w = self._padded[2:-2]  # write the weights here, then solve
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        padded, ab = self._padded, self._ab
+        diagonal, first = ab[0], ab[1, :-1]
         np.add(padded[2:], 1.0, out=diagonal)
         diagonal += 4.0 * padded[1:-1]
         diagonal += padded[:-2]
         np.add(padded[2:-1], padded[1:-2], out=first)
         first *= -2.0
-        second[:] = w
-        _, s_new, info = pbsv(ab, y, lower=1)
+        ab[2, :-2] = self.w
+        _, x, info = self._pbsv(ab, rhs, lower=1)
         if info != 0:  # cannot happen for an SPD matrix; guards against a NaN sneaking in
             raise np.linalg.LinAlgError(f"banded Cholesky failed (info={info})")
-        step = s_new - s
+        return x
+
+
+def _relative_change_sq(step_sq: float, s: np.ndarray) -> float:
+    # Relative to the signal, but never to less than ABSOLUTE_SCALE per sample: a truck at rest has
+    # s ≈ 0, where a purely relative rule could never be met. numpy's own reductions, not `@`:
+    # OpenBLAS threads a long dot product, and its idle threads then spin through the single-threaded
+    # banded solve, doubling the CPU time on 100k samples. (np.add.reduce, here and in the iterations,
+    # skips the Python wrapper of ``.sum()``: a measurable share of a 100-sample window's solve.)
+    return step_sq / max(np.add.reduce(np.square(s)), s.size * ABSOLUTE_SCALE**2)
+
+
+_Iteration = Callable[
+    [np.ndarray, np.ndarray, float, float, int, float, Callable[[int, float], None] | None],
+    tuple[np.ndarray, int, bool],
+]
+
+
+def _lagged_diffusivity(
+    y: np.ndarray,
+    s: np.ndarray,
+    c: float,
+    e: float,
+    max_iter: int,
+    tol: float,
+    progress: Callable[[int, float], None] | None,
+) -> tuple[np.ndarray, int, bool]:
+    matrix = _Pentadiagonal(y)
+    for k in range(1, max_iter + 1):
+        d2 = s[2:] - 2.0 * s[1:-1] + s[:-2]
+        np.divide(c, np.sqrt(d2 * d2 + e), out=matrix.w)
+        s_new = matrix.solve(y)
+        change_sq = _relative_change_sq(np.add.reduce(np.square(s_new - s)), s_new)
         s = s_new
-        # Relative to the signal, but never to less than ABSOLUTE_SCALE per sample: a truck at rest
-        # has s ≈ 0, where a purely relative rule could never be met.
-        # numpy's own reductions, not `@`: OpenBLAS threads a long dot product, and its idle threads
-        # then spin through the single-threaded banded solve, doubling the CPU time on 100k samples.
-        relative_change_sq = np.square(step).sum() / max(np.square(s).sum(), floor_sq)
         if progress is not None:
-            progress(k, relative_change_sq**0.5)
-        if relative_change_sq <= tol * tol:
-            return TvrResult(np.gradient(s, dt, edge_order=2), s, k, True)
-    return TvrResult(np.gradient(s, dt, edge_order=2), s, max_iter, False)
+            progress(k, change_sq**0.5)
+        if change_sq <= tol * tol:
+            return s, k, True
+    return s, max_iter, False
+
+
+_ARMIJO = 0.25  # accept a step that achieves this share of the decrease its slope promises
+_MIN_STEP = 2.0**-30
+
+
+def _newton(
+    y: np.ndarray,
+    s: np.ndarray,
+    c: float,
+    e: float,
+    max_iter: int,
+    tol: float,
+    progress: Callable[[int, float], None] | None,
+) -> tuple[np.ndarray, int, bool]:
+    matrix = _Pentadiagonal(y)
+    padded_q = np.zeros(y.size + 2)  # c·(D2 s)/r, padded as the weights are, for D2ᵀ q
+    q = padded_q[2:-2]
+    d2 = s[2:] - 2.0 * s[1:-1] + s[:-2]
+    root = np.sqrt(d2 * d2 + e)
+    objective = 0.5 * np.add.reduce(np.square(s - y)) + c * np.add.reduce(root)
+    for k in range(1, max_iter + 1):
+        np.divide(d2, root, out=q)
+        q *= c
+        gradient = s - y
+        gradient += padded_q[2:]
+        gradient -= 2.0 * padded_q[1:-1]
+        gradient += padded_q[:-2]
+        np.divide(c * e, root * root * root, out=matrix.w)
+        step = matrix.solve(gradient)
+        slope = np.add.reduce(gradient * step)  # the decrease a full step promises to first order
+        length = 1.0
+        while True:
+            s_new = s - length * step
+            d2_new = s_new[2:] - 2.0 * s_new[1:-1] + s_new[:-2]
+            root_new = np.sqrt(d2_new * d2_new + e)
+            objective_new = 0.5 * np.add.reduce(np.square(s_new - y)) + c * np.add.reduce(root_new)
+            if objective_new <= objective - _ARMIJO * length * slope or length < _MIN_STEP:
+                break
+            length *= 0.5
+        change_sq = _relative_change_sq(length * length * np.add.reduce(np.square(step)), s_new)
+        s, d2, root, objective = s_new, d2_new, root_new, objective_new
+        if progress is not None:
+            progress(k, change_sq**0.5)
+        if change_sq <= tol * tol:
+            return s, k, True
+    return s, max_iter, False
+
+
+_ITERATIONS: dict[str, _Iteration] = {"lagged_diffusivity": _lagged_diffusivity, "newton": _newton}
 
 
 @dataclass(frozen=True)
@@ -202,6 +311,7 @@ def tvr_window_update(
     max_iter: int = 200,
     tol: float = DEFAULT_TOL,
     solve_each_sample: bool = True,
+    method: Method = "lagged_diffusivity",
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, TvrWindowState]:
     """Append samples, return ``(t_out, a_out, s_out, new_state)`` for samples now ``lag_s`` old.
 
@@ -221,12 +331,16 @@ def tvr_window_update(
     instead of k, and each sample is emitted with at least ``lag_s`` (up to ``lag_s`` plus the
     call's span) of data after it. The output then depends on how samples are batched, which is
     deterministic for a caller that batches by count, as the agent does.
+
+    ``method`` is ``tvr_diff``'s; ``"newton"`` bounds the tail of the solve time from these warm
+    starts (p99 61 → 9 iterations on a live LMTV run, at the pipeline's α = 0.001).
     """
     t = _as_signal("t", t)
     y = _as_signal("y", y)
     if t.size != y.size:
         raise ValueError(f"t and y must have the same length, got {t.size} and {y.size}")
     _check_params(dt, alpha, eps, max_iter, tol)
+    _check_method(method)
     # The lag must leave enough samples ahead of the first one for a solve, and the window must
     # still contain a sample when it becomes due (up to ~1.5 dt after its lag expired).
     if state.lag_s < _MIN_SAMPLES * dt:
@@ -254,6 +368,7 @@ def tvr_window_update(
     buf_m = np.concatenate([state.measured, measured[skip:]])
     buf_s = np.concatenate([state.s, np.full(grid.size - skip, np.nan)])
 
+    iterate, c, e = _ITERATIONS[method], alpha / dt**2, eps * dt**4
     out_t: list[np.ndarray] = []
     out_a: list[np.ndarray] = []
     out_s: list[np.ndarray] = []
@@ -271,15 +386,16 @@ def tvr_window_update(
         lo = np.searchsorted(buf_t, t_now - state.window_s, side="right")
         window_y = buf_y[lo : i + 1]
         start = buf_s[lo : i + 1]
-        res = tvr_diff(
-            window_y, dt, alpha, eps, max_iter, tol, initial=np.where(np.isnan(start), window_y, start)
+        # The iteration itself: the window's samples are checked already, and only the due samples'
+        # derivatives are wanted (per-call overheads are most of a 100-sample solve's time).
+        smoothed, _, converged = iterate(
+            window_y, np.where(np.isnan(start), window_y, start), c, e, max_iter, tol, None
         )
-        if res.converged:
-            buf_s[lo : i + 1] = res.smoothed
         out_t.append(buf_t[due])
-        if res.converged:
-            out_a.append(res.derivative[due - lo])
-            out_s.append(res.smoothed[due - lo])
+        if converged:
+            buf_s[lo : i + 1] = smoothed
+            out_a.append(_gradient_at(smoothed, due - lo, dt))
+            out_s.append(smoothed[due - lo])
         else:
             out_a.append(np.full(due.size, np.nan))
             out_s.append(np.full(due.size, np.nan))

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from fume_hil.errors import InputError
+from fume_hil.realtime import add_realtime_argument, apply_realtime
 from fume_hil.streams import StreamPublisher, add_zenoh_arguments, open_session_from_args
 from fume_hil.viz import RerunLog, add_rerun_arguments
 
@@ -48,6 +49,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "(advised cruise speed as a cap, advised acceleration as a limit); needs zenoh and a live run, "
         "and since zenoh peers do not forward between each other, a --zenoh-listen endpoint (or a router)",
     )
+    add_realtime_argument(parser)
     add_zenoh_arguments(parser)
     add_rerun_arguments(parser)
     parser.set_defaults(func=run)
@@ -62,6 +64,8 @@ def _check(args: argparse.Namespace) -> None:
         raise InputError("--payload-kg", f"{args.payload_kg} is negative")
     if args.follow_advice and (args.afap or args.no_zenoh):
         raise InputError("--follow-advice", "needs a live run with zenoh (not --afap or --no-zenoh)")
+    if args.realtime_priority is not None and args.afap:
+        raise InputError("--realtime-priority", "is for a live run, not --afap")
     if args.duration is not None and args.duration <= 0:
         raise InputError("--duration", f"{args.duration} is not positive")
 
@@ -78,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
     from fume_hil.bus import default_spec, open_bus
 
     _check(args)
+    apply_realtime(args.realtime_priority, "fume-emulator")
     try:
         vehicle = load_vehicle(args.vehicle)
     except ProfileError as err:

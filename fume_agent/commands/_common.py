@@ -62,8 +62,8 @@ class AgentRun:
             "use_accelerometer": False if args.no_accelerometer else None,
         }
         config = replace(config, **{key: value for key, value in overrides.items() if value is not None})
-        if live:
-            config = replace(config, speed_batch=1)
+        if live:  # latency over throughput (see AgentConfig)
+            config = replace(config, speed_batch=1, tvr_method="newton")
         if args.vehicle_id is None:
             args.vehicle_id = args.vehicle
         self.session = open_session_from_args(args)

@@ -10,12 +10,14 @@ import time
 
 from fume_agent.bus_input import live_frames
 from fume_agent.commands._common import AgentRun, add_common_arguments
+from fume_hil.realtime import add_realtime_argument, apply_realtime
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("run", help="run on a live bus", description=__doc__)
     parser.add_argument("--bus", help="bus spec (default: socketcan:vcan0 if present, else udp_multicast)")
     parser.add_argument("--duration", type=float, help="stop after this many seconds of wall time")
+    add_realtime_argument(parser)
     add_common_arguments(parser)
     parser.set_defaults(func=run)
 
@@ -32,6 +34,7 @@ def run(args: argparse.Namespace) -> int:
         timer = threading.Timer(args.duration, stop.set)
         timer.daemon = True
         timer.start()
+    apply_realtime(args.realtime_priority, "fume-agent")  # before AgentRun starts zenoh's and Rerun's threads
     agent = AgentRun(args, run_name=f"live-{int(time.time())}", live=True)
     # Frames make short-lived objects and no cycles worth chasing, while the histories hold many
     # long-lived ones: a full collector pass over those is a latency spike of several milliseconds.

@@ -277,3 +277,49 @@ def test_one_solve_per_call_emits_every_sample_once_and_stays_accurate():
     assert len(emitted_t) >= t.size - 2 * int(DEFAULT_LAG_S / 0.1)
     error = np.asarray(emitted_a) - np.interp(emitted_t, t, accel)
     assert np.sqrt(np.mean(error[np.abs(np.asarray(emitted_t) - 30) > 2] ** 2)) < 0.05
+
+
+def _functional(s: np.ndarray, y: np.ndarray, dt: float, alpha: float = 0.01, eps: float = 1e-2) -> float:
+    """The discretised J(s) of the module docstring, written out independently of the solvers."""
+    d2 = np.diff(s, 2)
+    return 0.5 * float(np.sum((s - y) ** 2)) + alpha / dt**2 * float(np.sum(np.sqrt(d2**2 + eps * dt**4)))
+
+
+@pytest.mark.parametrize("q", [Q_J1939, Q_COARSE], ids=["1/256kph", "0.5kph"])
+def test_newton_reaches_the_same_minimiser_in_fewer_iterations(q: float) -> None:
+    _, a, y = _measured(0.1, q)
+    lagged = tvr_diff(y, 0.1)
+    newton = tvr_diff(y, 0.1, method="newton")
+    assert newton.converged and newton.iterations < lagged.iterations
+    # Newton stops nearer the minimiser: its J is no higher, and both derivatives agree closely.
+    assert _functional(newton.smoothed, y, 0.1) <= _functional(lagged.smoothed, y, 0.1) * (1 + 1e-9)
+    assert _rms(newton.derivative - lagged.derivative) < 0.1 * _rms(lagged.derivative - a)
+
+
+def test_streaming_newton_matches_lagged_diffusivity() -> None:
+    t, a, y = _measured(0.1, Q_COARSE)
+    outputs = {}
+    for method in ("lagged_diffusivity", "newton"):
+        state, emitted = tvr_window_init(), []
+        for k in range(t.size):
+            _, a_out, _, state = tvr_window_update(t[k : k + 1], y[k : k + 1], state, dt=0.1, method=method)
+            emitted.append(a_out)
+        outputs[method] = np.concatenate(emitted)
+    lagged, newton = outputs["lagged_diffusivity"], outputs["newton"]
+    assert np.all(np.isfinite(newton)) and newton.size == lagged.size
+    error = _rms(lagged - a[: lagged.size])
+    # Both stop within tolerance of each window's minimiser (lagged diffusivity, converging linearly,
+    # a little further from it where the 0.5 km/h steps make its windows slow).
+    print(
+        f"\nstreamed: Newton vs lagged diffusivity RMS {_rms(newton - lagged):.5f}, max "
+        f"{np.max(np.abs(newton - lagged)):.4f}; errors {_rms(newton - a[: newton.size]):.4f} vs {error:.4f}"
+    )
+    assert _rms(newton - lagged) < 0.05 * error
+    assert _rms(newton - a[: newton.size]) < 1.02 * error
+
+
+def test_unknown_method_is_rejected() -> None:
+    with pytest.raises(ValueError, match="method must be one of lagged_diffusivity, newton, got 'cg'"):
+        tvr_diff(np.arange(10.0), 0.1, method="cg")
+    with pytest.raises(ValueError, match="method must be one of"):
+        tvr_window_update([0.0], [1.0], tvr_window_init(), dt=0.1, method="cg")

@@ -1,9 +1,10 @@
 """Benchmark: the FUME agent live at 80 % of a 250 kbit/s bus (mrap_stress over udp_multicast): the share
 of one core it needs, the frames/s it received, CPU µs per frame and frame-to-estimate latency p50/p99,
 against a bare python-can receiver reading the same bus over the same window as the baseline. The normal
-MRAP bus (~20 %) is measured the same way for comparison.
+MRAP bus (~20 %) is measured the same way for comparison, and the 80 % bus once more with the agent under
+SCHED_FIFO (``--realtime-priority``), where this process may grant it (root or CAP_SYS_NICE).
 
-    python -m tools.benchmarks.agent_load [--duration 60] [--stress-only]
+    python -m tools.benchmarks.agent_load [--duration 60] [--stress-only] [--realtime-priority 10]
 """
 
 from __future__ import annotations
@@ -69,6 +70,7 @@ def _shares(start: _Mark, end: _Mark) -> tuple[float, ...]:
 @dataclass(frozen=True)
 class Result:
     profile: str
+    realtime_priority: int | None
     bus_load: float  # of the bitrate, as the emulator counted what it sent
     sent: int
     agent_frames_per_s: float
@@ -89,12 +91,18 @@ class Result:
         return 1e6 * self.receiver_share / self.receiver_frames_per_s
 
     @property
+    def label(self) -> str:
+        if self.realtime_priority is None:
+            return self.profile
+        return f"{self.profile} SCHED_FIFO {self.realtime_priority}"
+
+    @property
     def ratio(self) -> float:
         return self.agent_share / self.receiver_share
 
     def describe(self) -> str:
         return (
-            f"  {self.profile:<12} load {100 * self.bus_load:5.1f} %  "
+            f"  {self.label:<20} load {100 * self.bus_load:5.1f} %  "
             f"{self.agent_frames_per_s:5.0f} frames/s (lost {self.agent_lost} of {self.sent})  "
             f"agent {100 * self.agent_share:5.1f} % of a core "
             f"({self.agent_us_per_frame:4.0f} µs/frame)  bare receiver {100 * self.receiver_share:5.1f} % "
@@ -134,10 +142,14 @@ def _watch(
     return start, _mark(watched)
 
 
-def _run(profile: str, duration: float, folder: Path) -> Result:
+def _run(profile: str, duration: float, folder: Path, realtime_priority: int | None = None) -> Result:
     bench = Bench.private("mrap")
-    counts, summary = folder / f"{profile}.counts.json", folder / f"{profile}.summary.json"
-    logs = {name: folder / f"{profile}.{name}.log" for name in ("agent", "receiver", "emulator")}
+    run_name = profile if realtime_priority is None else f"{profile}-rt"
+    counts, summary = folder / f"{run_name}.counts.json", folder / f"{run_name}.summary.json"
+    logs = {name: folder / f"{run_name}.{name}.log" for name in ("agent", "receiver", "emulator")}
+    agent_run = bench.agent_args()
+    if realtime_priority is not None:
+        agent_run += ["--realtime-priority", str(realtime_priority)]
     emulator_run = bench.emulator_args(
         duration, "--quiet", "--summary-json", str(summary), bus_profile=profile
     )
@@ -149,7 +161,7 @@ def _run(profile: str, duration: float, folder: Path) -> Result:
     )
     with (
         hub(bench) as collector,
-        running("fume_agent.cli", bench.agent_args(), logs["agent"]) as agent,
+        running("fume_agent.cli", agent_run, logs["agent"]) as agent,
         running(
             "tools.benchmarks.bus_receiver", ["--bus", bench.bus, "--out", str(counts)], logs["receiver"]
         ) as receiver,
@@ -175,8 +187,11 @@ def _run(profile: str, duration: float, folder: Path) -> Result:
     p50, p99 = np.percentile(latency, [50, 99])
     agent_share, receiver_share = _shares(start, end)
     # Frames arrive only while the emulator sends, at a steady rate: its wall time is the divisor.
+    if realtime_priority is not None and "not permitted" in logs["agent"].read_text():
+        realtime_priority = None  # the agent said so and ran at normal priority: label it as such
     return Result(
         profile=profile,
+        realtime_priority=realtime_priority,
         bus_load=figures["bus_load"],
         sent=figures["frames"],
         agent_frames_per_s=agent_frames / figures["wall_time_s"],
@@ -194,18 +209,27 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=60.0, help="seconds of each run (default 60)")
     parser.add_argument("--stress-only", action="store_true", help="skip the normal-bus comparison run")
+    parser.add_argument(
+        "--realtime-priority",
+        type=int,
+        default=10,
+        metavar="N",
+        help="repeat the 80 %% run with the agent under SCHED_FIFO at N (default 10; 0: skip it)",
+    )
     args = parser.parse_args(argv)
     if args.duration <= WARMUP_S + TAIL_S + 5:
         parser.error(f"--duration must exceed {WARMUP_S + TAIL_S + 5:.0f} s")
     profiles = ("mrap_stress",) if args.stress_only else ("mrap_stress", "mrap")
     with tempfile.TemporaryDirectory() as folder:
         results = [_run(profile, args.duration, Path(folder)) for profile in profiles]
+        if args.realtime_priority:
+            results.append(_run("mrap_stress", args.duration, Path(folder), args.realtime_priority))
     for result in results:
         print(result.describe())
     stress = results[0]
-    if len(results) > 1:
+    normal = next((result for result in results if result.profile == "mrap"), None)
+    if normal is not None:
         # What the frames the stress profile adds cost, without the per-estimate work both runs share.
-        normal = results[1]
         extra_frames = stress.agent_frames_per_s - normal.agent_frames_per_s
         agent_marginal = 1e6 * (stress.agent_share - normal.agent_share) / extra_frames
         receiver_marginal = 1e6 * (stress.receiver_share - normal.receiver_share) / extra_frames
@@ -214,6 +238,16 @@ def main(argv: list[str] | None = None) -> int:
             f"and the bare receiver {receiver_marginal:.0f} µs"
         )
     verdict = "met" if stress.latency_p99_ms <= LATENCY_FLOOR_MS else "NOT met"
+    realtime = results[-1] if results[-1].realtime_priority is not None else None
+    if realtime is not None:
+        met = "met" if realtime.latency_p99_ms <= LATENCY_FLOOR_MS else "NOT met"
+        print(
+            f"80 % load, agent under SCHED_FIFO {realtime.realtime_priority}: latency p50 "
+            f"{realtime.latency_p50_ms:.2f} ms, p99 {realtime.latency_p99_ms:.2f} ms "
+            f"({realtime.latency_p99_ms / stress.latency_p99_ms:.3f}x the {stress.latency_p99_ms:.2f} ms at "
+            f"normal priority; floor "
+            f"{LATENCY_FLOOR_MS:.0f} ms: {met}), {100 * realtime.agent_share:.1f} % of one core"
+        )
     print(
         f"80 % load: the agent needs {100 * stress.agent_share:.1f} % of one core "
         f"({stress.ratio:.1f}x a bare receiver's {100 * stress.receiver_share:.1f} %) "
