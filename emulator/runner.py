@@ -11,12 +11,14 @@ import gc
 import heapq
 import math
 import queue
+import sys
 import threading
 import time
 from array import array
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import can
 import numpy as np
@@ -33,6 +35,9 @@ from emulator.sensors import SensorFault
 from emulator.sinks import FrameSink, TruthSink
 from emulator.vehicles import VehicleProfile
 from fume_hil.j1939.transport import TimedFrame
+
+if TYPE_CHECKING:
+    from emulator.engine.link import EngineLink, LoopFigures
 
 G = 9.80665
 TRUTH_PERIOD_S = 0.1
@@ -80,6 +85,8 @@ class RunSummary:
     network: NetworkStats = field(default_factory=NetworkStats)
     pending_events: tuple[str, ...] = ()  # scenario events that never began
     advice_followed: tuple[tuple[float, str, float], ...] = ()  # (t, kind, value) as the driver took it
+    engine_loop: LoopFigures | None = None  # around an external engine: the loop's timing
+    safe_release: str | None = None  # why the external engine's absorber was released, if it was
 
     @property
     def bus_load(self) -> float:
@@ -97,6 +104,14 @@ class RunSummary:
             "distance_m": self.distance_m,
             "advice_followed": len(self.advice_followed),
         }
+        if self.engine_loop is not None and self.engine_loop.ages_ms:
+            ages = self.engine_loop.ages_ms
+            figures["engine_data_age_p50_ms"], figures["engine_data_age_p99_ms"] = np.percentile(
+                ages, [50, 99]
+            )
+            if self.engine_loop.delays_ms:
+                figures["engine_response_delay_ms"] = float(np.median(self.engine_loop.delays_ms))
+            figures["engine_loop_too_slow_s"] = self.engine_loop.too_slow_s
         if self.lateness_ms.size:
             p50, p99 = np.percentile(self.lateness_ms, [50, 99])
             figures |= {"lateness_p50_ms": p50, "lateness_p99_ms": p99}
@@ -126,6 +141,10 @@ class RunSummary:
             lines.append(f"followed advice at {t:.1f} s: {kind} {value:g}")
         if self.pending_events:
             lines.append("scenario events that never began: " + ", ".join(self.pending_events))
+        if self.engine_loop is not None:
+            lines.append(self.engine_loop.describe())
+        if self.safe_release is not None:
+            lines.append(f"safe release of the engine's absorber: {self.safe_release}")
         figures = self.figures(bitrate)
         if "lateness_p99_ms" in figures:
             lines.append(
@@ -135,12 +154,26 @@ class RunSummary:
         return "\n".join(lines)
 
 
+ENGINE_READY_TIMEOUT_S = 10.0
+ENGINE_REQUEST_PERIOD_S = 1.0
+EXTERNAL_TORQUE_INPUT = "external_torque_nm"
+
+
 class Emulation:
-    def __init__(self, settings: RunSettings, plant: Plant) -> None:
+    def __init__(self, settings: RunSettings, plant: Plant, engine: EngineLink | None = None) -> None:
+        """``engine``: run as the vehicle around an external engine on the bus, which it links to."""
         self.settings = settings
         self.plant = plant
+        self.engine = engine
         params = settings.vehicle.parameters_for(settings.payload_kg)
         params["initial_speed_mps"] = settings.cycle.speed_at(0.0)
+        if engine is not None:
+            if (
+                EXTERNAL_TORQUE_INPUT not in plant.extra_input_names
+                or "coupling" not in plant.parameter_names
+            ):
+                raise ValueError("this plant cannot run around an external engine (no coupling parameter)")
+            params["coupling"] = 1.0
         # The profile describes the vehicle to the driver and the ECUs; the plant takes what it knows.
         plant.initialize({name: value for name, value in params.items() if name in plant.parameter_names})
         self.names = plant.output_names
@@ -213,8 +246,8 @@ class Emulation:
         dt = settings.step_s
         end = settings.end_s
         steps = round(end / dt)
-        outbox = _Outbox(frames, realtime)
-        inbox = _Inbox(frames.bus) if realtime and frames.bus is not None else None
+        outbox = Outbox(frames, realtime)
+        inbox = Inbox(frames.bus) if realtime and frames.bus is not None else None
         tick_lateness = np.empty(steps + 1) if realtime else np.empty(0)
         speed_error_sq = 0.0
         next_truth = 0.0
@@ -230,6 +263,11 @@ class Emulation:
         gc.freeze()
         gc_threshold = gc.get_threshold()
         gc.set_threshold(200_000, 50, 100)
+        engine = self.engine
+        if engine is not None:
+            if inbox is None:
+                raise ValueError("an external engine needs a live bus")
+            self._wait_for_engine(frames, inbox)
         outbox.wall_start = time.perf_counter()
         outbox.queue(0.0, network.start(0.0, self.state))
         faults = self.faults
@@ -247,9 +285,15 @@ class Emulation:
                     tick_lateness[step] = (time.perf_counter() - outbox.wall_start - t) * 1e3
                 outbox.send_due(t)
                 if inbox is not None:
-                    for arbitration_id, data in inbox.drain():
+                    for arbitration_id, data, arrived in inbox.drain():
                         outbox.queue(t, network.receive(arbitration_id, data, t, self.state))
+                        if engine is not None:
+                            engine.receive(arbitration_id, data, arrived)
                     outbox.send_due(t)
+                if engine is not None:
+                    engine.supervise(t, time.perf_counter())
+                    if engine.release_done(t):
+                        break
                 if t >= next_truth - 1e-9:
                     if advice is not None:
                         for sample in advice.drain():
@@ -266,6 +310,15 @@ class Emulation:
                     if realtime:
                         recent = tick_lateness[stats_step : step + 1]
                         stats["schedule_lateness_p99_ms"] = float(np.percentile(recent, 99))
+                    if engine is not None:
+                        stats.update(engine.period_figures(time.perf_counter()))
+                        if stats.get("loop_too_slow"):
+                            print(
+                                f"engine loop too slow at {t:.0f} s: data age p99 "
+                                f"{stats.get('loop_data_age_p99_ms', 0):.0f} ms + response delay "
+                                f"{stats.get('loop_response_delay_ms', 0):.0f} ms",
+                                file=sys.stderr,
+                            )
                     truth.publish(t, stats)
                     next_stats += STATS_PERIOD_S
                     stats_bits, stats_step = frames.bits, step + 1
@@ -275,9 +328,12 @@ class Emulation:
                 if step == steps:
                     break
                 speed_before = self.state["speed_mps"]
-                self._advance(t, dt)
-                speed_error = self.driver.target - speed_before
-                speed_error_sq += speed_error * speed_error
+                if engine is None or engine.fault is None:
+                    self._advance(t, dt)
+                    speed_error = self.driver.target - speed_before
+                    speed_error_sq += speed_error * speed_error
+                else:
+                    self.state["accel_pedal"] = 0.0  # released: the cab's pedal goes up with the absorber
                 network.observe(t + dt, self.state)
                 # Faults due at the next instant act on the frames built for it and on the next step.
                 if faults is not None:
@@ -286,6 +342,9 @@ class Emulation:
                 # then the next tick's, built now, ahead of their deadline.
                 outbox.send_due(t + dt - 1e-9)
                 outbox.queue(t + dt, network.tick(t + dt, self.state))
+                if engine is not None:
+                    speed = self.state["engine_speed_rpm"]
+                    outbox.queue(t + dt, engine.commands(t + dt, speed, time.perf_counter()))
         except KeyboardInterrupt:
             pass
         finally:
@@ -305,19 +364,44 @@ class Emulation:
             lateness_ms=np.asarray(outbox.lateness_ms, dtype=float),
             network=network.stats,
             advice_followed=tuple(followed),
+            engine_loop=None if engine is None else engine.figures,
+            safe_release=None if engine is None else engine.fault,
             pending_events=tuple(
                 f"{event.name} ({event.kind})" for event in (self.faults.pending() if self.faults else ())
             ),
         )
+
+    def _wait_for_engine(self, frames: FrameSink, inbox: Inbox) -> None:
+        """Until the external engine's EEC1 and EC1 have arrived, asking for EC1 every second."""
+        engine = self.engine
+        start = time.perf_counter()
+        next_request = start
+        while not engine.ready:
+            now = time.perf_counter()
+            if now - start > ENGINE_READY_TIMEOUT_S:
+                raise EngineNotFound(
+                    f"no engine on the bus: no EEC1 and EC1 from {engine.settings.engine_address:#04x} "
+                    f"within {ENGINE_READY_TIMEOUT_S:g} s"
+                )
+            if now >= next_request:
+                frames.emit(0.0, *engine.request_configuration())
+                next_request += ENGINE_REQUEST_PERIOD_S
+            for arbitration_id, data, arrived in inbox.drain():
+                engine.receive(arbitration_id, data, arrived)
+            time.sleep(0.005)
 
     def _advance(self, t: float, dt: float) -> None:
         s = self.state
         grade = self.settings.cycle.grade_at_distance(s["distance_m"])
         pedal, brake = self.driver.command(t, dt, s["speed_mps"], grade)
         self.plant.set_inputs(pedal, brake, grade)
+        if self.engine is not None:
+            self.plant.set_input(EXTERNAL_TORQUE_INPUT, self.engine.torque_nm)
         self.plant.step(dt)
         fuel_before, distance_before = s["fuel_used_l"], s["distance_m"]
         s.update(zip(self.names, self.plant.read().tolist(), strict=True))
+        if self.engine is not None:
+            self.engine.overlay(s, dt)
         s["accel_pedal"], s["brake_pedal"], s["grade"] = pedal, brake, grade
         rpm = s["engine_speed_rpm"]
         if rpm > 0:
@@ -327,7 +411,11 @@ class Emulation:
         s["total_fuel_l"] += s["fuel_used_l"] - fuel_before
 
 
-class _Outbox:
+class EngineNotFound(RuntimeError):
+    """The external engine never showed up on the bus."""
+
+
+class Outbox:
     """Frames waiting for their time: sent at it in real time, stamped with it into a log otherwise."""
 
     def __init__(self, frames: FrameSink, realtime: bool) -> None:
@@ -373,12 +461,12 @@ class _Outbox:
             self.frames.emit(due, arbitration_id, data)
 
 
-class _Inbox:
+class Inbox:
     """Frames other nodes put on the bus, read by a thread so the loop never blocks on the bus."""
 
     def __init__(self, bus: can.BusABC) -> None:
         self._bus = bus
-        self._queue: queue.SimpleQueue[tuple[int, bytes]] = queue.SimpleQueue()
+        self._queue: queue.SimpleQueue[tuple[int, bytes, float]] = queue.SimpleQueue()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._read, name="bus-reader", daemon=True)
         self._thread.start()
@@ -390,9 +478,11 @@ class _Inbox:
             except can.CanError:
                 continue
             if message is not None and message.is_extended_id and not message.is_error_frame:
-                self._queue.put((message.arbitration_id, bytes(message.data)))
+                # When it arrived, on the loop's clock (perf_counter), for the age of what it carries.
+                self._queue.put((message.arbitration_id, bytes(message.data), time.perf_counter()))
 
-    def drain(self) -> list[tuple[int, bytes]]:
+    def drain(self) -> list[tuple[int, bytes, float]]:
+        """(arbitration id, data, perf_counter at arrival) of every frame since the last call."""
         items = []
         while True:
             try:

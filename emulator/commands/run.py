@@ -11,10 +11,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from fume_hil.errors import InputError
+from fume_hil.j1939.override import DEFAULT_LOAD_PGN, check_load_pgn
 from fume_hil.streams import StreamPublisher, add_zenoh_arguments, open_session_from_args
 from fume_hil.viz import RerunLog, add_rerun_arguments
 
 if TYPE_CHECKING:
+    from bus_profiles import BusProfile
+    from emulator.engine.link import EngineLink
     from emulator.runner import RunSettings
 
 
@@ -48,9 +51,45 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "(advised cruise speed as a cap, advised acceleration as a limit); needs zenoh and a live run, "
         "and since zenoh peers do not forward between each other, a --zenoh-listen endpoint (or a router)",
     )
+    engine = parser.add_argument_group("engine in the loop")
+    engine.add_argument(
+        "--engine",
+        choices=("builtin", "external"),
+        default="builtin",
+        help="external: the engine is a real ECU on the bus (or fume-engine); the emulator runs the vehicle "
+        "from its EEC1/EC1/LFE1 and commands its dynamometer (default builtin)",
+    )
+    engine.add_argument(
+        "--absorber",
+        choices=("speed", "torque"),
+        default="speed",
+        help="the dyno takes TSC1 speed control, or a load-torque command on --load-pgn (default speed)",
+    )
+    engine.add_argument(
+        "--absorber-address", type=_address, help="the dyno's address (default: the engine's)"
+    )
+    engine.add_argument(
+        "--load-pgn",
+        type=lambda x: int(x, 0),
+        default=DEFAULT_LOAD_PGN,
+        help="PGN of the load-torque command",
+    )
+    engine.add_argument(
+        "--too-slow-ms",
+        type=float,
+        default=100.0,
+        help="warn when engine data age p99 plus command-to-response delay exceed this (default 100)",
+    )
     add_zenoh_arguments(parser)
     add_rerun_arguments(parser)
     parser.set_defaults(func=run)
+
+
+def _address(text: str) -> int:
+    value = int(text, 0)
+    if not 0 <= value <= 0xFD:
+        raise argparse.ArgumentTypeError(f"{text} is not a J1939 address 0..0xFD")
+    return value
 
 
 def _check(args: argparse.Namespace) -> None:
@@ -64,14 +103,24 @@ def _check(args: argparse.Namespace) -> None:
         raise InputError("--follow-advice", "needs a live run with zenoh (not --afap or --no-zenoh)")
     if args.duration is not None and args.duration <= 0:
         raise InputError("--duration", f"{args.duration} is not positive")
+    if args.engine == "external":
+        if args.afap:
+            raise InputError(
+                "--engine external", "needs a live bus (not --afap): the engine runs in real time"
+            )
+        try:
+            check_load_pgn(args.load_pgn)
+        except ValueError as err:
+            raise InputError("--load-pgn", str(err)) from None
 
 
 def run(args: argparse.Namespace) -> int:
     from bus_profiles import load_bus_profile
     from emulator.advice import AdviceListener
     from emulator.cycles import load_cycle
+    from emulator.engine.split import vehicle_side
     from emulator.plant import open_plant
-    from emulator.runner import Emulation, RunSettings
+    from emulator.runner import Emulation, EngineNotFound, RunSettings
     from emulator.scenarios import load_scenario
     from emulator.sinks import FrameSink, TruthSink, open_log_writer
     from emulator.vehicles import ProfileError, load_vehicle
@@ -90,6 +139,10 @@ def run(args: argparse.Namespace) -> int:
     if args.route:
         cycle = cycle.with_route(load_cycle(args.route), args.route_start_m)
     bus_profile = load_bus_profile(args.bus_profile or vehicle.id)
+    engine = None
+    if args.engine == "external":
+        engine = _engine_link(args, bus_profile, vehicle.plant_parameters["engine_inertia_kgm2"])
+        bus_profile = vehicle_side(bus_profile)
     scenario = None
     if args.scenario:
         scenario = load_scenario(args.scenario)
@@ -134,9 +187,18 @@ def run(args: argparse.Namespace) -> int:
         )
     try:
         with plant:
-            emulation = Emulation(settings, plant)
+            try:
+                emulation = Emulation(settings, plant, engine)
+            except ValueError as err:
+                raise InputError("--plant", str(err)) from None
             progress = None if args.quiet or not args.afap else _progress
-            summary = emulation.run(frames, truth, realtime=not args.afap, progress=progress, advice=advice)
+            try:
+                summary = emulation.run(
+                    frames, truth, realtime=not args.afap, progress=progress, advice=advice
+                )
+            except EngineNotFound as err:
+                print(f"fume-emulator: {err}", file=sys.stderr)
+                return 1
     finally:
         frames.close()
         truth.close()
@@ -149,8 +211,33 @@ def run(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(summary.describe(bus_profile.bitrate), file=sys.stderr)
     if args.summary_json:
-        args.summary_json.write_text(json.dumps(summary.figures(bus_profile.bitrate), indent=1))
-    return 0
+        figures = summary.figures(bus_profile.bitrate) | {"safe_release": summary.safe_release}
+        args.summary_json.write_text(json.dumps(figures, indent=1))
+    return 0 if summary.safe_release is None else 1
+
+
+def _engine_link(args: argparse.Namespace, profile: BusProfile, inertia_kgm2: float) -> EngineLink:
+    from emulator.engine.link import EngineLink, LinkSettings
+    from emulator.engine.split import ENGINE_ECU
+
+    engine_ecu = profile.ecus.get(ENGINE_ECU)
+    eec1 = profile.messages.get("EEC1")
+    if engine_ecu is None or eec1 is None or eec1.period_s <= 0:
+        raise InputError(
+            f"{profile.source}", "an external engine needs an engine ECU sending EEC1 periodically"
+        )
+    address = engine_ecu.address
+    return EngineLink(
+        LinkSettings(
+            absorber=args.absorber,
+            engine_address=address,
+            absorber_address=address if args.absorber_address is None else args.absorber_address,
+            load_pgn=args.load_pgn,
+            eec1_period_s=eec1.period_s,
+            too_slow_ms=args.too_slow_ms,
+            inertia_kgm2=inertia_kgm2,
+        )
+    )
 
 
 def _serve_run_info(session: Any, vehicle_id: str, args: argparse.Namespace, settings: RunSettings) -> Any:

@@ -30,6 +30,15 @@ class Plant(ABC):
     def set_inputs(self, accel_pedal: float, brake_pedal: float, grade: float) -> None:
         """Pedals 0..1, grade as rise over run; held constant over the following steps."""
 
+    @property
+    def extra_input_names(self) -> frozenset[str]:
+        """Inputs beyond the pedals and grade (an engine-in-the-loop coupling's torques), if any."""
+        return frozenset()
+
+    def set_input(self, name: str, value: float) -> None:
+        """Set one of `extra_input_names`; held like the others until the next call."""
+        raise ValueError(f"this plant has no input {name!r}")
+
     @abstractmethod
     def step(self, dt: float) -> None:
         """Advance the model by `dt` seconds from `time`."""

@@ -55,7 +55,7 @@ class VariableMapping:
     """Plant-side name -> FMU variable name, so that any FMU can be bound to the plant seam."""
 
     inputs: dict[str, str]
-    """Must map each of PLANT_INPUTS."""
+    """Must map each of PLANT_INPUTS; any others are set by name with Plant.set_input."""
     outputs: dict[str, str | float]
     """Its keys, in order, become the plant's output_names; a number stands for what the model lacks."""
     parameters: dict[str, str]
@@ -66,7 +66,7 @@ class VariableMapping:
         """Same names on both sides: every Real output and parameter of the FMU, inputs by name."""
         real = [v for v in model_description.modelVariables if v.type == "Real"]
         return cls(
-            inputs={name: name for name in PLANT_INPUTS},
+            inputs={v.name: v.name for v in real if v.causality == "input"},
             outputs={v.name: v.name for v in real if v.causality == "output"},
             parameters={v.name: v.name for v in real if v.causality == "parameter"},
         )
@@ -105,6 +105,7 @@ class FmuPlant(Plant):
         outputs = bind("output", {k: v for k, v in mapping.outputs.items() if isinstance(v, str)}, "output")
         constants = {k: float(v) for k, v in mapping.outputs.items() if not isinstance(v, str)}
         self._parameters = bind("parameter", mapping.parameters, "parameter")
+        self._extra_inputs = {name: v for name, v in inputs.items() if name not in PLANT_INPUTS}
 
         # Pre-resolved ctypes arrays: the per-step calls then allocate nothing.
         self._in_vr = (ctypes.c_uint * 3)(*(inputs[name].valueReference for name in PLANT_INPUTS))
@@ -160,6 +161,18 @@ class FmuPlant(Plant):
         val[1] = brake_pedal
         val[2] = grade
         self._slave.fmi2SetReal(self._component, self._in_vr, 3, val)
+
+    @property
+    def extra_input_names(self) -> frozenset[str]:
+        return frozenset(self._extra_inputs)
+
+    def set_input(self, name: str, value: float) -> None:
+        v = self._extra_inputs.get(name)
+        if v is None:
+            raise ValueError(f"FMU {self._path} has no input {name!r}")
+        self._par_vr[0] = v.valueReference
+        self._par_val[0] = value
+        self._slave.fmi2SetReal(self._component, self._par_vr, 1, self._par_val)
 
     def step(self, dt: float) -> None:
         if not self._initialized:

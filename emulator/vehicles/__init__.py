@@ -101,7 +101,7 @@ def load_vehicle(name_or_path: str) -> VehicleProfile:
     parameters: dict[str, float] = {}
     for key, value in plant.items():
         field = f"plant.{key}"
-        if key not in BY_NAME or BY_NAME[key].causality != "parameter":
+        if key not in PARAMETER_NAMES:
             raise ProfileError(file, field, "unknown plant parameter")
         x = _number(file, field, value)
         var = BY_NAME[key]

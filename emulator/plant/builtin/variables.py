@@ -158,11 +158,28 @@ VARIABLES: tuple[Variable, ...] = (
     _out("coolant_temp_c", "degC", "engine coolant temperature"),
     _out("oil_temp_c", "degC", "engine oil temperature"),
     _out("oil_pressure_kpa", "kPa", "engine oil pressure (gauge)"),
+    # Engine in the loop (appended so that the value references above stay put). coupling 1: the vehicle
+    # around an external engine, whose measured net torque drives it; 2: the engine alone on a dynamometer
+    # whose absorber loads the crankshaft in place of the converter.
+    _par(
+        "coupling",
+        "1",
+        "0 whole truck, 1 vehicle around an external engine, 2 engine on a dyno",
+        0.0,
+        0.0,
+        2.0,
+    ),
+    _inp("external_torque_nm", "N.m", "measured net engine torque (coupling 1)", 0.0, -1e5, 1e5),
+    _inp("load_torque_nm", "N.m", "absorber torque on the crankshaft (coupling 2)", 0.0, -1e5, 1e5),
 )
 
 assert len({v.name for v in VARIABLES}) == len(VARIABLES), "FMI variable names must be unique"
 
-PARAMETER_NAMES = tuple(v.name for v in VARIABLES if v.causality == "parameter")
+COUPLING_PARAMETER = "coupling"  # how the run cuts the truck, not a property of the vehicle
+PARAMETER_NAMES = tuple(
+    v.name for v in VARIABLES if v.causality == "parameter" and v.name != COUPLING_PARAMETER
+)
+"""What a vehicle profile must give."""
 OUTPUT_NAMES = tuple(v.name for v in VARIABLES if v.causality == "output")
 BY_NAME = {v.name: v for v in VARIABLES}
 

@@ -7,6 +7,11 @@
  * service brakes, rotating inertias, and the engine's coolant and oil temperatures and oil pressure.
  * Explicit Euler on fixed substeps of at most SUBSTEP_MAX inside fmi2DoStep.
  *
+ * For engine-in-the-loop benches the same model runs in two halves (parameter coupling): the vehicle
+ * around an external engine, driven by the engine's measured net torque (input external_torque_nm), and
+ * the engine alone on a dynamometer, its crankshaft loaded by the absorber (input load_torque_nm) in
+ * place of the converter, the vehicle standing still. Both halves keep the maps, so each knows the truck.
+ *
  * While the converter is open the engine speed is a state of its own (engine + pump inertia against the
  * pump torque); while it is locked the engine turns with the turbine and its inertia joins the vehicle's
  * equivalent mass.
@@ -34,6 +39,8 @@
 #define LOCKUP_HYST_RPM 150.0 /* lock-up opens this far below its engagement turbine speed */
 #define SHIFT_HOLD_S 3.0     /* no shift back the other way sooner than this after a shift began */
 #define STANDSTILL_BRAKE 0.05 /* stopped with at least this brake and no pedal: reduced load at stop */
+#define COUPLING_VEHICLE 1    /* the vehicle around an external engine */
+#define COUPLING_DYNO 2       /* the engine alone, its crankshaft loaded by a dynamometer's absorber */
 #define N_WOT 6
 #define MAX_GEARS 7
 #define RPM_PER_RADPS (30.0 / 3.14159265358979323846) /* rpm per rad/s */
@@ -206,8 +213,10 @@ static Eval evaluate(Data *d) {
     int shifting = s->shift_left > 0, freed = neutral_at_stop(d);
     double n_t = wheel_rpm(d, v, gear);
     double n = s->locked ? n_t : s->n_e;
+    int coupling = (int)floor(VAR(d, COUPLING) + 0.5);
     double t_pump = 0, tr = 1;
-    if (!s->locked && !freed) converter(d, n, n_t, &t_pump, &tr);
+    if (coupling == COUPLING_DYNO) t_pump = VAR(d, LOAD_TORQUE_NM); /* the absorber replaces the converter */
+    else if (!s->locked && !freed) converter(d, n, n_t, &t_pump, &tr);
 
     /* wot_nm is net torque of the healthy engine; combustion can deliver that plus its friction. */
     double fric_nom = friction_nominal(d, n);
@@ -226,12 +235,13 @@ static Eval evaluate(Data *d) {
     }
     e.t_ind_target = target;
 
-    double t_net = s->t_ind - fric;
+    /* Around an external engine the crankshaft torque is the one measured on the engine. */
+    double t_net = coupling == COUPLING_VEHICLE ? VAR(d, EXTERNAL_TORQUE_NM) : s->t_ind - fric;
     double t_in = s->locked ? t_net : tr * t_pump; /* torque into the gearbox */
     double k = ig * ifd / r;
     /* Efficiency loses power in either direction: multiply when driving, divide when motoring. */
     double f_wheel = t_in >= 0 ? t_in * k * eta : t_in * k / eta;
-    if (shifting) f_wheel = 0;
+    if (shifting || coupling == COUPLING_DYNO) f_wheel = 0; /* on the dyno nothing drives the wheels */
 
     double m = VAR(d, MASS_KG);
     e.c1 = VAR(d, CRR) * VAR(d, ROLLING_MULTIPLIER) * m * G_N * cos(alpha);

@@ -1,0 +1,71 @@
+"""A bus profile cut in two for an engine bench: what the engine ECU sends, and what the rest of the truck
+sends around it.
+
+On the bench the engine ECU keeps its own groups (EEC1/2/3, EC1, LFE1, ET1, fluids, ambient, hours,
+fuel totals and its DM1) and loses what only the vehicle knows: CCVS1's wheel speed moves to the
+instrument cluster. The accelerator pedal comes from a cab controller in EEC2, as on trucks whose
+pedal is read by the cab rather than wired to the engine; only its pedal fields are available.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from bus_profiles import BusProfile, EcuProfile, load_database
+from fume_hil.errors import InputError
+
+ENGINE_ECU = "engine"
+VEHICLE_GROUPS = {
+    "CCVS1": "cluster"
+}  # engine-ECU groups whose values come from the vehicle, and their new ECU
+PEDAL_GROUP = "EEC2"
+PEDAL_SIGNALS = ("AccelPedal1LowIdleSwitch", "AccelPedalKickdownSwitch", "AccelPedalPosition1")
+CAB = EcuProfile("cab", address=0x31, function=61, identity=0x1F031)  # preferred SA: cab controller, primary
+BENCH = EcuProfile("bench", address=0x27, function=62, identity=0x1F027)  # management computer #1
+
+
+def _engine(profile: BusProfile) -> EcuProfile:
+    engine = profile.ecus.get(ENGINE_ECU)
+    if engine is None:
+        raise InputError(f"{profile.source}: ecus", f"has no {ENGINE_ECU!r} ECU to put on the bench")
+    return engine
+
+
+def engine_side(profile: BusProfile) -> BusProfile:
+    """The engine ECU alone, with the groups it measures itself."""
+    engine = _engine(profile)
+    messages = {
+        name: entry
+        for name, entry in profile.messages.items()
+        if entry.ecu == ENGINE_ECU and name not in VEHICLE_GROUPS
+    }
+    return dataclasses.replace(profile, ecus={ENGINE_ECU: engine}, messages=messages, stress=None)
+
+
+def vehicle_side(profile: BusProfile) -> BusProfile:
+    """Everything but the engine ECU, plus the cab controller sending the pedal and the bench controller
+    that commands the dynamometer."""
+    engine = _engine(profile)
+    ecus = {name: ecu for name, ecu in profile.ecus.items() if name != ENGINE_ECU}
+    for extra in (CAB, BENCH):
+        if any(ecu.address == extra.address for ecu in ecus.values()) or engine.address == extra.address:
+            raise InputError(
+                f"{profile.source}: ecus", f"address {extra.address:#04x} is taken, the bench needs it"
+            )
+        ecus[extra.name] = extra
+    messages = {}
+    for name, entry in profile.messages.items():
+        if entry.ecu != ENGINE_ECU:
+            messages[name] = entry
+        elif name in VEHICLE_GROUPS:
+            home = VEHICLE_GROUPS[name]
+            if home not in ecus:
+                raise InputError(
+                    f"{profile.source}: ecus", f"has no {home!r} ECU to send {name} on the bench"
+                )
+            messages[name] = dataclasses.replace(entry, ecu=home)
+        elif name == PEDAL_GROUP:
+            signals = load_database().get_message_by_name(name).signals
+            absent = tuple(s.name for s in signals if s.name not in PEDAL_SIGNALS)
+            messages[name] = dataclasses.replace(entry, ecu=CAB.name, not_available=absent)
+    return dataclasses.replace(profile, ecus=ecus, messages=messages)
