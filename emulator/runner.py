@@ -156,6 +156,7 @@ class RunSummary:
 
 ENGINE_READY_TIMEOUT_S = 10.0
 ENGINE_REQUEST_PERIOD_S = 1.0
+ENGINE_POLL_S = 0.005  # the bus reader looks this often, so the engine's silence is seen within a step
 EXTERNAL_TORQUE_INPUT = "external_torque_nm"
 
 
@@ -247,7 +248,8 @@ class Emulation:
         end = settings.end_s
         steps = round(end / dt)
         outbox = Outbox(frames, realtime)
-        inbox = Inbox(frames.bus) if realtime and frames.bus is not None else None
+        poll_s = ENGINE_POLL_S if self.engine is not None else 0.05
+        inbox = Inbox(frames.bus, poll_s) if realtime and frames.bus is not None else None
         tick_lateness = np.empty(steps + 1) if realtime else np.empty(0)
         speed_error_sq = 0.0
         next_truth = 0.0
@@ -291,7 +293,12 @@ class Emulation:
                             engine.receive(arbitration_id, data, arrived)
                     outbox.send_due(t)
                 if engine is not None:
-                    engine.supervise(t, time.perf_counter())
+                    was_released = engine.fault is not None
+                    engine.supervise(t, time.time(), inbox.caught_up_to)
+                    if engine.fault is not None and not was_released:
+                        # The release goes out now, not with the next step's commands.
+                        outbox.queue(t, engine.commands(t, self.state["engine_speed_rpm"], time.time()))
+                        outbox.send_due(t)
                     if engine.release_done(t):
                         break
                 if t >= next_truth - 1e-9:
@@ -311,7 +318,7 @@ class Emulation:
                         recent = tick_lateness[stats_step : step + 1]
                         stats["schedule_lateness_p99_ms"] = float(np.percentile(recent, 99))
                     if engine is not None:
-                        stats.update(engine.period_figures(time.perf_counter()))
+                        stats.update(engine.period_figures(time.time()))
                         if stats.get("loop_too_slow"):
                             print(
                                 f"engine loop too slow at {t:.0f} s: data age p99 "
@@ -344,7 +351,7 @@ class Emulation:
                 outbox.queue(t + dt, network.tick(t + dt, self.state))
                 if engine is not None:
                     speed = self.state["engine_speed_rpm"]
-                    outbox.queue(t + dt, engine.commands(t + dt, speed, time.perf_counter()))
+                    outbox.queue(t + dt, engine.commands(t + dt, speed, time.time()))
         except KeyboardInterrupt:
             pass
         finally:
@@ -464,8 +471,13 @@ class Outbox:
 class Inbox:
     """Frames other nodes put on the bus, read by a thread so the loop never blocks on the bus."""
 
-    def __init__(self, bus: can.BusABC) -> None:
+    def __init__(self, bus: can.BusABC, poll_s: float = 0.05) -> None:
+        """``poll_s``: how long one read waits for a frame, so how stale ``caught_up_to`` may be."""
         self._bus = bus
+        self._poll_s = poll_s
+        # Wall-clock time up to which every frame on the bus has been read: a frame's receive timestamp,
+        # or now when a read found nothing. A silence on the bus is only a silence up to this instant.
+        self.caught_up_to = time.time()
         self._queue: queue.SimpleQueue[tuple[int, bytes, float]] = queue.SimpleQueue()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._read, name="bus-reader", daemon=True)
@@ -474,15 +486,19 @@ class Inbox:
     def _read(self) -> None:
         while not self._stop.is_set():
             try:
-                message = self._bus.recv(timeout=0.05)
+                message = self._bus.recv(timeout=self._poll_s)
             except can.CanError:
                 continue
-            if message is not None and message.is_extended_id and not message.is_error_frame:
-                # When it arrived, on the loop's clock (perf_counter), for the age of what it carries.
-                self._queue.put((message.arbitration_id, bytes(message.data), time.perf_counter()))
+            if message is None:
+                self.caught_up_to = time.time()
+            elif message.is_extended_id and not message.is_error_frame:
+                # The receive timestamp (the kernel's, on socketcan and udp_multicast): how old the data is
+                # does not depend on when this thread got to run.
+                self._queue.put((message.arbitration_id, bytes(message.data), message.timestamp))
+                self.caught_up_to = message.timestamp
 
     def drain(self) -> list[tuple[int, bytes, float]]:
-        """(arbitration id, data, perf_counter at arrival) of every frame since the last call."""
+        """(arbitration id, data, wall-clock receive timestamp) of every frame since the last call."""
         items = []
         while True:
             try:

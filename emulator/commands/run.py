@@ -77,8 +77,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     engine.add_argument(
         "--too-slow-ms",
         type=float,
-        default=100.0,
-        help="warn when engine data age p99 plus command-to-response delay exceed this (default 100)",
+        default=200.0,
+        help="warn when engine data age p99 plus command-to-response delay exceed this (default 200)",
     )
     add_zenoh_arguments(parser)
     add_rerun_arguments(parser)

@@ -165,7 +165,7 @@ class EngineBench:
 
     def _late(self, timed: list[TimedFrame]) -> list[TimedFrame]:
         lag = self.settings.report_latency_s
-        return timed if not lag else [TimedFrame(f.delay + lag, f.arbitration_id, f.data) for f in timed]
+        return timed if not lag else [TimedFrame(f.delay_s + lag, f.arbitration_id, f.data) for f in timed]
 
     def _take(self, arbitration_id: int, data: bytes, t: float) -> None:
         fid = split_id(arbitration_id)

@@ -58,7 +58,7 @@ class LinkSettings:
     max_speed_rpm: float = 3200.0
     max_speed_error_rpm: float = 400.0
     implausible_for_s: float = 0.5
-    too_slow_ms: float = 100.0
+    too_slow_ms: float = 200.0
     release_s: float = 1.0
     speed_tau_s: float = 0.05  # the torque absorber's speed loop, closed here
     inertia_kgm2: float = 2.5
@@ -71,7 +71,7 @@ class EngineData:
     friction_pct: float = 0.0
     reference_nm: float | None = None
     fuel_lph: float = 0.0
-    eec1_at: float = -math.inf  # perf_counter at arrival
+    eec1_at: float = -math.inf  # wall-clock receive timestamp
 
 
 @dataclass
@@ -102,13 +102,14 @@ class EngineLink:
         self._bam = BamReceiver()
         self._counter = 0
         self._implausible_since: float | None = None
-        self._commanded: deque[tuple[float, float]] = deque()  # (perf_counter sent, rpm)
-        self._reported: deque[tuple[float, float]] = deque()  # (perf_counter arrived, rpm)
+        self._commanded: deque[tuple[float, float]] = deque()  # (wall clock sent, rpm)
+        self._reported: deque[tuple[float, float]] = deque()  # (wall clock received, rpm)
         self._load_nm = 0.0
         self._release_load_nm = 0.0
         self._speed_rpm = 0.0  # the vehicle's engine speed, last commanded
         self._next_delay_fit = 0.0
         self._window_ages: list[float] = []
+        self._window_speed_errors: list[float] = []  # reported less commanded engine speed, rpm
 
     # --- what comes in ---------------------------------------------------------------------------
 
@@ -136,6 +137,8 @@ class EngineLink:
             d.eec1_at = arrived
             if d.speed_rpm is not None:
                 self._reported.append((arrived, d.speed_rpm))
+                if self._commanded:
+                    self._window_speed_errors.append(d.speed_rpm - self._speed_rpm)
         elif fid.pgn == PGN_EEC3 and len(data) == 8 and data[0] <= 250:
             d.friction_pct = data[0] - 125.0
         elif fid.pgn == PGN_LFE1 and len(data) == 8:
@@ -172,15 +175,21 @@ class EngineLink:
 
     # --- supervision and timing -------------------------------------------------------------------
 
-    def supervise(self, t: float, now: float) -> None:
-        """Once a step, before the engine data is used: the data's age, and the checks that release."""
+    def supervise(self, t: float, now: float, caught_up_to: float) -> None:
+        """Once a step, before the engine data is used: the data's age, and the checks that release.
+
+        ``now`` and ``caught_up_to`` are wall-clock times: the bus has been read up to the latter, so a
+        stall of this process is never taken for a silence of the engine."""
         if self.fault is not None:
             return
         s, d = self.settings, self.data
-        age = now - d.eec1_at
-        if age > s.silence_periods * s.eec1_period_s:
-            self._release(t, f"EEC1 silent for {1e3 * age:.0f} ms (period {1e3 * s.eec1_period_s:.0f} ms)")
+        silence = caught_up_to - d.eec1_at
+        if silence > s.silence_periods * s.eec1_period_s:
+            self._release(
+                t, f"EEC1 silent for {1e3 * silence:.0f} ms (period {1e3 * s.eec1_period_s:.0f} ms)"
+            )
             return
+        age = now - d.eec1_at
         self.figures.ages_ms.append(1e3 * age)
         self._window_ages.append(1e3 * age)
         problem = None
@@ -207,11 +216,16 @@ class EngineLink:
         return self.released_at is not None and t >= self.released_at + self.settings.release_s
 
     def period_figures(self, now: float) -> dict[str, float]:
-        """Once a second, beside the truth: the loop's data age (p99 over the second) and delay."""
+        """Once a second, beside the truth: the loop's data age (p99 over the second), the RMS of the
+        engine speed reported against the one commanded (what grows if the loop oscillates), the delay."""
         figures: dict[str, float] = {}
         if self._window_ages:
             figures["loop_data_age_p99_ms"] = float(np.percentile(self._window_ages, 99))
             self._window_ages = []
+        if self._window_speed_errors:
+            errors = np.asarray(self._window_speed_errors)
+            figures["loop_speed_error_rms_rpm"] = float(np.sqrt(np.mean(errors * errors)))
+            self._window_speed_errors = []
         delay = self._fit_delay(now)
         if delay is not None:
             self.figures.delays_ms.append(delay)

@@ -1,0 +1,180 @@
+"""Engine in the loop: fume-engine, the emulator around it (--engine external) and the agent as separate
+processes on udp_multicast, judged against the all-in-one emulator on the same cycle."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from fume_hil.bus import open_bus
+from fume_hil.j1939.ids import split_id
+from fume_hil.j1939.override import PGN_TSC1, OverrideMode, decode_tsc1
+from tools.processes import AGENT_DRAIN_S, AGENT_READY_S, running, stop, wait_for
+from tools.scoring import score
+
+CYCLE_S = 90.0
+SPEED_RMS_KMH = 1.0  # the all-in-one driver's tolerance on the certification traces (test_driver)
+FUEL_TOLERANCE = 0.03  # fuel used, relative to the all-in-one run on the same cycle
+EEC1_PERIOD_S = 0.020  # the lmtv profile's
+PGN_EEC1 = 0xF004
+
+
+def _engine_args(bench, *extra: str) -> list[str]:
+    return ["run", "--vehicle", bench.vehicle_id, "--bus", bench.bus, *extra]
+
+
+def _all_in_one(tmp_path, duration_s: float, cycle: str) -> dict:
+    summary = tmp_path / "all_in_one.json"
+    run = ["run", "--cycle", cycle, "--duration", str(duration_s), "--payload-kg", "1500", "--seed", "7"]
+    into = ["--afap", "--record", str(tmp_path / "all_in_one.blf"), "--summary-json", str(summary)]
+    subprocess.run(
+        [sys.executable, "-m", "emulator.cli", *run, *into, "--no-zenoh", "--quiet"],
+        check=True,
+        timeout=300,
+    )
+    return json.loads(summary.read_text())
+
+
+def test_engine_emulator_and_agent_as_three_processes(bench, hub, tmp_path):
+    baseline = _all_in_one(tmp_path, CYCLE_S, "vecto_regional")
+    summary = tmp_path / "external.json"
+    emulator_run = bench.emulator_args(
+        CYCLE_S,
+        *("--engine", "external", "--payload-kg", "1500", "--seed", "7", "--summary-json", str(summary)),
+        cycle="vecto_regional",
+    )
+    with (
+        running("emulator.engine.cli", _engine_args(bench), log=tmp_path / "engine.log") as engine,
+        running("fume_agent.cli", bench.agent_args(), log=tmp_path / "agent.log") as agent,
+    ):
+        time.sleep(AGENT_READY_S)
+        with running("emulator.cli", emulator_run, log=tmp_path / "emulator.log") as emulator:
+            assert wait_for(emulator, CYCLE_S + 60) == 0, (tmp_path / "emulator.log").read_text()
+        time.sleep(AGENT_DRAIN_S)
+        assert engine.poll() is None, (tmp_path / "engine.log").read_text()
+        stop(agent)
+        assert stop(engine) == 0
+    logs = {name: (tmp_path / f"{name}.log").read_text() for name in ("engine", "emulator", "agent")}
+    print(*logs.values(), sep="\n")
+    assert agent.returncode == 0, logs["agent"]
+
+    external = json.loads(summary.read_text())
+    print(f"all in one: {baseline}\nexternal engine: {external}")
+    assert 3.6 * external["speed_rms_error_mps"] <= SPEED_RMS_KMH
+    assert abs(external["distance_m"] / baseline["distance_m"] - 1) <= 0.01
+    assert abs(external["fuel_used_l"] / baseline["fuel_used_l"] - 1) <= FUEL_TOLERANCE
+    # The loop measured itself: fresh engine data (EEC1 every 20 ms) and a response it could time.
+    assert external["engine_data_age_p99_ms"] <= 2 * 1e3 * EEC1_PERIOD_S
+    assert 10.0 <= external["engine_response_delay_ms"] <= 200.0
+    assert external["safe_release"] is None
+
+    # The agent, unchanged, meets the live run's floors (test_live_run) on the engine's own frames.
+    truth = {name: hub.samples("truth", name) for name in ("mass_kg", "grade", "speed_mps")}
+    estimates = {name: hub.samples("estimate", name) for name in ("mass_kg", "grade", "accel_mps2")}
+    result = score(truth, estimates, live=True)
+    print(result.describe())
+    assert abs(result.final_mass_error_pct) <= 5.0
+    assert result.grade_rms_pct <= 1.0
+    assert result.max_estimate_gap_s <= 1.0
+    # Truth's fuel is what the engine reported in LFE1, integrated.
+    fuel_truth = hub.samples("truth", "fuel_used_l")[-1].value
+    assert abs(fuel_truth / external["fuel_used_l"] - 1) <= 0.02
+
+
+class _Watch:
+    """The bus as the test sees it: the engine's last EEC1 and the bench's TSC1 modes, stamped on arrival."""
+
+    def __init__(self, spec: str) -> None:
+        self.bus = open_bus(spec)
+        self.last_eec1: float | None = None
+        self.overriding_since: float | None = None
+        self.released: float | None = None
+
+    def until(self, done, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not done() and time.monotonic() < deadline:
+            message = self.bus.recv(0.1)
+            if message is None:
+                continue
+            fid = split_id(message.arbitration_id)
+            if fid.pgn == PGN_EEC1 and fid.source == 0x00:
+                self.last_eec1 = message.timestamp
+            elif fid.pgn == PGN_TSC1:
+                mode = decode_tsc1(bytes(message.data)).mode
+                if mode is OverrideMode.SPEED:
+                    self.overriding_since = self.overriding_since or message.timestamp
+                elif mode is OverrideMode.DISABLED and self.released is None:
+                    self.released = message.timestamp
+
+
+def test_killing_the_engine_releases_the_absorber_within_three_eec1_periods(bench, tmp_path):
+    bench = dataclasses.replace(bench, zenoh_endpoint=None)  # the bus only
+    watch = _Watch(bench.bus)
+    emulator_run = bench.emulator_args(60.0, "--engine", "external", cycle="hhddt_transient")
+    try:
+        with (
+            running("emulator.engine.cli", _engine_args(bench), log=tmp_path / "engine.log") as engine,
+            running("emulator.cli", emulator_run, log=tmp_path / "emulator.log") as emulator,
+        ):
+            watch.until(lambda: watch.overriding_since and time.time() - watch.overriding_since > 3, 60)
+            assert watch.overriding_since is not None, (tmp_path / "emulator.log").read_text()
+            killed_at = time.time()
+            os.kill(engine.pid, signal.SIGKILL)
+            engine.wait()
+            watch.until(lambda: watch.released is not None, 5)
+            status = wait_for(emulator, 30)
+    finally:
+        watch.bus.shutdown()
+    log = (tmp_path / "emulator.log").read_text()
+    print(log)
+    assert watch.released is not None, log
+    # From the last EEC1 the engine put on the bus: its silence could not have been seen any sooner.
+    since = watch.released - watch.last_eec1
+    after_kill = watch.released - killed_at
+    print(
+        f"released {1e3 * since:.1f} ms after the engine's last EEC1 ({1e3 * after_kill:.1f} after the kill)"
+    )
+    assert 0 < since <= 3 * EEC1_PERIOD_S
+    assert status == 1
+    assert "safe release of the engine's absorber: EEC1 silent" in log
+
+
+def test_fifty_ms_of_bench_latency_stays_stable_and_is_reported(bench, tmp_path):
+    bench = dataclasses.replace(bench, zenoh_endpoint=None)
+    duration_s = 60.0
+    summary = tmp_path / "summary.json"
+    truth = tmp_path / "truth.jsonl"
+    latency = ("--command-latency-ms", "25", "--report-latency-ms", "25")
+    emulator_run = bench.emulator_args(
+        duration_s,
+        *("--engine", "external", "--summary-json", str(summary), "--truth", str(truth)),
+        *("--too-slow-ms", "100"),
+        cycle="hhddt_transient",
+    )
+    with running("emulator.engine.cli", _engine_args(bench, *latency), log=tmp_path / "engine.log") as engine:
+        with running("emulator.cli", emulator_run, log=tmp_path / "emulator.log") as emulator:
+            status = wait_for(emulator, duration_s + 60)
+        stop(engine)
+    log = (tmp_path / "emulator.log").read_text()
+    print(log)
+    assert status == 0, log
+    figures = json.loads(summary.read_text())
+    assert 3.6 * figures["speed_rms_error_mps"] <= SPEED_RMS_KMH
+    # The injected 50 ms shows in the loop's own figures, and past --too-slow-ms it says so.
+    assert figures["engine_response_delay_ms"] >= 50.0
+    assert "engine loop too slow" in log
+    # No oscillation growing: the engine speed's mismatch with the command, second by second.
+    samples = [json.loads(line) for line in truth.read_text().splitlines()]
+    errors = np.array([s["value"] for s in samples if s["name"] == "loop_speed_error_rms_rpm"])
+    assert errors.size >= 0.8 * duration_s
+    thirds = np.array_split(errors, 3)
+    print("engine speed error RMS by thirds, rpm:", [round(float(np.mean(t)), 1) for t in thirds])
+    assert np.mean(thirds[2]) <= 1.5 * np.mean(thirds[0]) + 10.0
+    assert errors.max() <= 150.0
