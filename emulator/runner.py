@@ -15,7 +15,7 @@ import sys
 import threading
 import time
 from array import array
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -132,10 +132,13 @@ class RunSummary:
         counters.update(self.network.transport_counters)
         if counters:
             lines.append("network: " + ", ".join(f"{key}={value}" for key, value in sorted(counters.items())))
-        for message in self.network.received:
+        # The same message again and again (an external engine's EC1 every few seconds) is one line.
+        received = Counter((m.pgn, m.source, m.data) for m in self.network.received)
+        for (pgn, source, data), count in received.items():
+            times = f" (x{count})" if count > 1 else ""
             lines.append(
-                f"received by transport: PGN {message.pgn:#06x} from {message.source:#04x}, "
-                f"{len(message.data)} bytes: {message.data.hex()}"
+                f"received by transport: PGN {pgn:#06x} from {source:#04x}, "
+                f"{len(data)} bytes: {data.hex()}{times}"
             )
         for t, kind, value in self.advice_followed:
             lines.append(f"followed advice at {t:.1f} s: {kind} {value:g}")

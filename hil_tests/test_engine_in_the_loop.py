@@ -23,6 +23,10 @@ CYCLE_S = 90.0
 SPEED_RMS_KMH = 1.0  # the all-in-one driver's tolerance on the certification traces (test_driver)
 FUEL_TOLERANCE = 0.03  # fuel used, relative to the all-in-one run on the same cycle
 EEC1_PERIOD_S = 0.020  # the lmtv profile's
+# Runs that are not about the engine dying allow its EEC1 half a second of silence rather than the default
+# two periods: on a loaded two-core box (load average 9 seen) the engine process has missed its slot by
+# 100-400 ms without having died.
+TOLERANT = ("--engine-silence-periods", "25")
 PGN_EEC1 = 0xF004
 
 
@@ -47,7 +51,8 @@ def test_engine_emulator_and_agent_as_three_processes(bench, hub, tmp_path):
     summary = tmp_path / "external.json"
     emulator_run = bench.emulator_args(
         CYCLE_S,
-        *("--engine", "external", "--payload-kg", "1500", "--seed", "7", "--summary-json", str(summary)),
+        *("--engine", "external", *TOLERANT, "--payload-kg", "1500", "--seed", "7"),
+        *("--summary-json", str(summary)),
         cycle="vecto_regional",
     )
     with (
@@ -154,7 +159,7 @@ def test_fifty_ms_of_bench_latency_stays_stable_and_is_reported(bench, tmp_path)
     latency = ("--command-latency-ms", "25", "--report-latency-ms", "25")
     emulator_run = bench.emulator_args(
         duration_s,
-        *("--engine", "external", "--summary-json", str(summary), "--truth", str(truth)),
+        *("--engine", "external", *TOLERANT, "--summary-json", str(summary), "--truth", str(truth)),
         *("--too-slow-ms", "100"),
         cycle="hhddt_transient",
     )
@@ -170,11 +175,12 @@ def test_fifty_ms_of_bench_latency_stays_stable_and_is_reported(bench, tmp_path)
     # The injected 50 ms shows in the loop's own figures, and past --too-slow-ms it says so.
     assert figures["engine_response_delay_ms"] >= 50.0
     assert "engine loop too slow" in log
-    # No oscillation growing: the engine speed's mismatch with the command, second by second.
+    # No oscillation growing: what the delay does not explain of the engine speed's mismatch with the
+    # command stays small, from the first fits to the last.
     samples = [json.loads(line) for line in truth.read_text().splitlines()]
-    errors = np.array([s["value"] for s in samples if s["name"] == "loop_speed_error_rms_rpm"])
-    assert errors.size >= 0.8 * duration_s
-    thirds = np.array_split(errors, 3)
-    print("engine speed error RMS by thirds, rpm:", [round(float(np.mean(t)), 1) for t in thirds])
-    assert np.mean(thirds[2]) <= 1.5 * np.mean(thirds[0]) + 10.0
-    assert errors.max() <= 150.0
+    residuals = np.array([s["value"] for s in samples if s["name"] == "loop_residual_rms_rpm"])
+    print("residual engine speed mismatch, rpm:", np.round(residuals, 1))
+    assert residuals.size >= 10
+    halves = np.array_split(residuals, 2)
+    assert np.max(halves[1]) <= 2 * np.max(halves[0]) + 10.0
+    assert residuals.max() <= 40.0

@@ -75,6 +75,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         help="PGN of the load-torque command",
     )
     engine.add_argument(
+        "--engine-silence-periods",
+        type=float,
+        default=2.0,
+        help="release when EEC1 has been silent this many of its periods (default 2: the release is on the "
+        "bus within 3 periods of the last EEC1)",
+    )
+    engine.add_argument(
         "--too-slow-ms",
         type=float,
         default=200.0,
@@ -104,6 +111,10 @@ def _check(args: argparse.Namespace) -> None:
     if args.duration is not None and args.duration <= 0:
         raise InputError("--duration", f"{args.duration} is not positive")
     if args.engine == "external":
+        if not 1.0 < args.engine_silence_periods <= 50.0:
+            raise InputError(
+                "--engine-silence-periods", f"{args.engine_silence_periods:g} is outside (1, 50]"
+            )
         if args.afap:
             raise InputError(
                 "--engine external", "needs a live bus (not --afap): the engine runs in real time"
@@ -235,6 +246,7 @@ def _engine_link(args: argparse.Namespace, profile: BusProfile, inertia_kgm2: fl
             load_pgn=args.load_pgn,
             eec1_period_s=eec1.period_s,
             too_slow_ms=args.too_slow_ms,
+            silence_periods=args.engine_silence_periods,
             inertia_kgm2=inertia_kgm2,
         )
     )

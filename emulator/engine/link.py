@@ -226,18 +226,21 @@ class EngineLink:
             errors = np.asarray(self._window_speed_errors)
             figures["loop_speed_error_rms_rpm"] = float(np.sqrt(np.mean(errors * errors)))
             self._window_speed_errors = []
-        delay = self._fit_delay(now)
-        if delay is not None:
+        fit = self._fit_delay(now)
+        if fit is not None:
+            delay, residual = fit
             self.figures.delays_ms.append(delay)
             figures["loop_response_delay_ms"] = delay
+            figures["loop_residual_rms_rpm"] = residual
         if figures:
             slow = figures.get("loop_data_age_p99_ms", 0.0) + figures.get("loop_response_delay_ms", 0.0)
             figures["loop_too_slow"] = float(slow > self.settings.too_slow_ms)
             self.figures.too_slow_s += figures["loop_too_slow"]
         return figures
 
-    def _fit_delay(self, now: float) -> float | None:
-        """The lag at which the reported speed best matches the commanded one, over the last seconds."""
+    def _fit_delay(self, now: float) -> tuple[float, float] | None:
+        """The lag at which the reported speed best matches the commanded one, over the last seconds, and
+        the RMS mismatch left at that lag (what a delay does not explain: it grows if the loop rings)."""
         start = now - DELAY_WINDOW_S
         for history in (self._commanded, self._reported):
             while history and history[0][0] < start - DELAY_LAGS_S[-1]:
@@ -252,7 +255,8 @@ class EngineLink:
         errors = [
             np.mean((rep[inside] - np.interp(rep_t[inside] - lag, cmd_t, cmd)) ** 2) for lag in DELAY_LAGS_S
         ]
-        return float(1e3 * DELAY_LAGS_S[int(np.argmin(errors))])
+        best = int(np.argmin(errors))
+        return float(1e3 * DELAY_LAGS_S[best]), float(np.sqrt(errors[best]))
 
     # --- what goes out ----------------------------------------------------------------------------
 
