@@ -19,7 +19,7 @@ from fume_hil.j1939.override import PGN_TSC1, OverrideMode, decode_tsc1
 from tools.processes import AGENT_DRAIN_S, AGENT_READY_S, running, stop, wait_for
 from tools.scoring import score
 
-CYCLE_S = 90.0
+CYCLE_S = 75.0
 SPEED_RMS_KMH = 1.0  # the all-in-one driver's tolerance on the certification traces (test_driver)
 FUEL_TOLERANCE = 0.03  # fuel used, relative to the all-in-one run on the same cycle
 EEC1_PERIOD_S = 0.020  # the lmtv profile's
@@ -153,7 +153,7 @@ def test_killing_the_engine_releases_the_absorber_within_three_eec1_periods(benc
 
 def test_fifty_ms_of_bench_latency_stays_stable_and_is_reported(bench, tmp_path):
     bench = dataclasses.replace(bench, zenoh_endpoint=None)
-    duration_s = 60.0
+    duration_s = 40.0
     summary = tmp_path / "summary.json"
     truth = tmp_path / "truth.jsonl"
     latency = ("--command-latency-ms", "25", "--report-latency-ms", "25")

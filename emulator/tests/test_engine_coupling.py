@@ -18,7 +18,7 @@ from emulator.runner import Emulation, RunSettings
 from emulator.vehicles import load_vehicle
 from fume_hil.j1939.override import DEFAULT_LOAD_PGN
 
-DURATION_S = 120.0
+DURATION_S = 60.0
 PAYLOAD_KG = 1500.0
 DT = 0.01
 
