@@ -261,6 +261,15 @@ class Emulation:
         next_progress = 0.0
         network = self.network
         followed: list[tuple[float, str, float]] = []
+        engine = self.engine
+        if engine is not None:
+            if inbox is None:
+                raise ValueError("an external engine needs a live bus")
+            try:
+                self._wait_for_engine(frames, inbox)
+            except BaseException:
+                inbox.close()
+                raise
 
         # The loop makes a few short-lived tuples per frame and no reference cycles worth chasing:
         # a collector pass every 700 allocations only costs time (and live, jitter).
@@ -268,11 +277,6 @@ class Emulation:
         gc.freeze()
         gc_threshold = gc.get_threshold()
         gc.set_threshold(200_000, 50, 100)
-        engine = self.engine
-        if engine is not None:
-            if inbox is None:
-                raise ValueError("an external engine needs a live bus")
-            self._wait_for_engine(frames, inbox)
         outbox.wall_start = time.perf_counter()
         outbox.queue(0.0, network.start(0.0, self.state))
         faults = self.faults

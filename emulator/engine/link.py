@@ -107,7 +107,6 @@ class EngineLink:
         self._load_nm = 0.0
         self._release_load_nm = 0.0
         self._speed_rpm = 0.0  # the vehicle's engine speed, last commanded
-        self._next_delay_fit = 0.0
         self._window_ages: list[float] = []
         self._window_speed_errors: list[float] = []  # reported less commanded engine speed, rpm
 

@@ -10,6 +10,10 @@ A TOML file names the FMU and says which of its variables play each part::
     [parameters]                   # vehicle-profile parameters the FMU takes, by its own names
     mass_kg = "m"
 
+An engine model for ``fume-engine`` maps one more input, ``load_torque_nm`` (the dynamometer's torque on
+its crankshaft, N·m), and the engine outputs its ECU reports (engine_speed_rpm, engine_torque_nm,
+indicated_torque_pct, friction_torque_pct, fuel_rate_lph, ...).
+
 Errors name the file and the table or key, in one line.
 """
 
