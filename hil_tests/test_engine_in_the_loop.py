@@ -23,10 +23,10 @@ CYCLE_S = 75.0
 SPEED_RMS_KMH = 1.0  # the all-in-one driver's tolerance on the certification traces (test_driver)
 FUEL_TOLERANCE = 0.03  # fuel used, relative to the all-in-one run on the same cycle
 EEC1_PERIOD_S = 0.020  # the lmtv profile's
-# Runs that are not about the engine dying allow its EEC1 half a second of silence rather than the default
-# two periods: on a loaded two-core box (load average 9 seen) the engine process has missed its slot by
-# 100-400 ms without having died.
-TOLERANT = ("--engine-silence-periods", "25")
+# Runs that are not about the engine dying allow its EEC1 a second of silence rather than the default two
+# periods: on this loaded two-core box (load average 9 seen) both processes have been frozen for up to
+# 770 ms together without either having died.
+TOLERANT = ("--engine-silence-periods", "50")
 PGN_EEC1 = 0xF004
 
 
@@ -119,8 +119,10 @@ class _Watch:
                     self.released = message.timestamp
 
 
-def test_killing_the_engine_releases_the_absorber_within_three_eec1_periods(bench, tmp_path):
-    bench = dataclasses.replace(bench, zenoh_endpoint=None)  # the bus only
+def _kill_the_engine(bench, tmp_path) -> tuple[_Watch, float, int] | None:
+    """Engine and emulator until the override has run a second, then SIGKILL to the engine: what the bus
+    showed, when the kill was sent and the emulator's exit status; None if the emulator released before
+    the kill (the engine process missed two EEC1 slots on a loaded box: the safety doing its job early)."""
     watch = _Watch(bench.bus)
     emulator_run = bench.emulator_args(60.0, "--engine", "external", cycle="hhddt_transient")
     try:
@@ -128,15 +130,28 @@ def test_killing_the_engine_releases_the_absorber_within_three_eec1_periods(benc
             running("emulator.engine.cli", _engine_args(bench), log=tmp_path / "engine.log") as engine,
             running("emulator.cli", emulator_run, log=tmp_path / "emulator.log") as emulator,
         ):
-            watch.until(lambda: watch.overriding_since and time.time() - watch.overriding_since > 3, 60)
+            watch.until(lambda: watch.overriding_since and time.time() - watch.overriding_since > 1, 60)
             assert watch.overriding_since is not None, (tmp_path / "emulator.log").read_text()
+            if watch.released is not None:
+                return None
             killed_at = time.time()
             os.kill(engine.pid, signal.SIGKILL)
             engine.wait()
             watch.until(lambda: watch.released is not None, 5)
-            status = wait_for(emulator, 30)
+            return watch, killed_at, wait_for(emulator, 30)
     finally:
         watch.bus.shutdown()
+
+
+def test_killing_the_engine_releases_the_absorber_within_three_eec1_periods(bench, tmp_path):
+    bench = dataclasses.replace(bench, zenoh_endpoint=None)  # the bus only
+    for attempt in range(3):
+        outcome = _kill_the_engine(bench, tmp_path)
+        if outcome is not None:
+            break
+        print(f"attempt {attempt + 1}: released before the kill:", (tmp_path / "emulator.log").read_text())
+    assert outcome is not None, "the emulator released before every kill: the engine process kept stalling"
+    watch, killed_at, status = outcome
     log = (tmp_path / "emulator.log").read_text()
     print(log)
     assert watch.released is not None, log
