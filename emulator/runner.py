@@ -251,8 +251,11 @@ class Emulation:
         end = settings.end_s
         steps = round(end / dt)
         outbox = Outbox(frames, realtime)
-        poll_s = ENGINE_POLL_S if self.engine is not None else 0.05
-        inbox = Inbox(frames.bus, poll_s) if realtime and frames.bus is not None else None
+        if self.engine is not None:
+            poll_s, alarm = ENGINE_POLL_S, self.engine.silent
+        else:
+            poll_s, alarm = 0.05, None
+        inbox = Inbox(frames.bus, poll_s, alarm) if realtime and frames.bus is not None else None
         tick_lateness = np.empty(steps + 1) if realtime else np.empty(0)
         speed_error_sq = 0.0
         next_truth = 0.0
@@ -290,22 +293,18 @@ class Emulation:
             for step in range(steps + 1):
                 t = step * dt
                 if realtime:
-                    outbox.sleep_until(t)
+                    # An engine falling silent wakes the loop early: its release does not wait for a step.
+                    while not outbox.sleep_until(t, None if engine is None else inbox.alarmed):
+                        inbox.alarmed.clear()
+                        self._drain(t, inbox, outbox)
+                        self._supervise_engine(t, frames, inbox)
                     tick_lateness[step] = (time.perf_counter() - outbox.wall_start - t) * 1e3
                 outbox.send_due(t)
                 if inbox is not None:
-                    for arbitration_id, data, arrived in inbox.drain():
-                        outbox.queue(t, network.receive(arbitration_id, data, t, self.state))
-                        if engine is not None:
-                            engine.receive(arbitration_id, data, arrived)
+                    self._drain(t, inbox, outbox)
                     outbox.send_due(t)
                 if engine is not None:
-                    was_released = engine.fault is not None
-                    engine.supervise(t, time.time(), inbox.caught_up_to)
-                    if engine.fault is not None and not was_released:
-                        # The release goes out now, not with the next step's commands.
-                        outbox.queue(t, engine.commands(t, self.state["engine_speed_rpm"], time.time()))
-                        outbox.send_due(t)
+                    self._supervise_engine(t, frames, inbox)
                     if engine.release_done(t):
                         break
                 if t >= next_truth - 1e-9:
@@ -385,6 +384,22 @@ class Emulation:
             ),
         )
 
+    def _drain(self, t: float, inbox: Inbox, outbox: Outbox) -> None:
+        """Other nodes' frames: to the network (claims, requests, transport) and to the external engine."""
+        for arbitration_id, data, arrived in inbox.drain():
+            outbox.queue(t, self.network.receive(arbitration_id, data, t, self.state))
+            if self.engine is not None:
+                self.engine.receive(arbitration_id, data, arrived)
+
+    def _supervise_engine(self, t: float, frames: FrameSink, inbox: Inbox) -> None:
+        engine = self.engine
+        was_released = engine.fault is not None
+        engine.supervise(t, time.time(), inbox.caught_up_to)
+        if engine.fault is not None and not was_released:
+            # The release goes out at once, not at the next step's deadline.
+            for frame in engine.commands(t, self.state["engine_speed_rpm"], time.time()):
+                frames.emit(t, frame.arbitration_id, frame.data)
+
     def _wait_for_engine(self, frames: FrameSink, inbox: Inbox) -> None:
         """Until the external engine's EEC1 and EC1 have arrived, asking for EC1 every second."""
         engine = self.engine
@@ -453,10 +468,15 @@ class Outbox:
                 # which is time order, since everything due earlier has been written already.
                 self.frames.emit(t, arbitration_id, data)
 
-    def sleep_until(self, t: float) -> None:
+    def sleep_until(self, t: float, wake: threading.Event | None = None) -> bool:
+        """Sleep until ``t``; False if ``wake`` was set first."""
         delay = self.wall_start + t - time.perf_counter()
-        if delay > 0:
+        if delay <= 0:
+            return True
+        if wake is None:
             time.sleep(delay)
+            return True
+        return not wake.wait(delay)
 
     def send_due(self, until: float) -> None:
         heap, now, limit = self._heap, self._now, until + 1e-9
@@ -478,10 +498,15 @@ class Outbox:
 class Inbox:
     """Frames other nodes put on the bus, read by a thread so the loop never blocks on the bus."""
 
-    def __init__(self, bus: can.BusABC, poll_s: float = 0.05) -> None:
-        """``poll_s``: how long one read waits for a frame, so how stale ``caught_up_to`` may be."""
+    def __init__(
+        self, bus: can.BusABC, poll_s: float = 0.05, alarm: Callable[[float], bool] | None = None
+    ) -> None:
+        """``poll_s``: how long one read waits for a frame, so how stale ``caught_up_to`` may be;
+        ``alarm(caught_up_to)``, asked after every read, sets ``alarmed`` when it returns True."""
         self._bus = bus
         self._poll_s = poll_s
+        self._alarm = alarm
+        self.alarmed = threading.Event()
         # Wall-clock time up to which every frame on the bus has been read: a frame's receive timestamp,
         # or now when a read found nothing. A silence on the bus is only a silence up to this instant.
         self.caught_up_to = time.time()
@@ -503,6 +528,8 @@ class Inbox:
                 # does not depend on when this thread got to run.
                 self._queue.put((message.arbitration_id, bytes(message.data), message.timestamp))
                 self.caught_up_to = message.timestamp
+            if self._alarm is not None and self._alarm(self.caught_up_to):
+                self.alarmed.set()
 
     def drain(self) -> list[tuple[int, bytes, float]]:
         """(arbitration id, data, wall-clock receive timestamp) of every frame since the last call."""

@@ -174,6 +174,11 @@ class EngineLink:
 
     # --- supervision and timing -------------------------------------------------------------------
 
+    def silent(self, caught_up_to: float) -> bool:
+        """EEC1 has been silent too long up to ``caught_up_to`` (asked by the bus reader's thread)."""
+        s = self.settings
+        return self.fault is None and caught_up_to - self.data.eec1_at > s.silence_periods * s.eec1_period_s
+
     def supervise(self, t: float, now: float, caught_up_to: float) -> None:
         """Once a step, before the engine data is used: the data's age, and the checks that release.
 
