@@ -36,13 +36,14 @@ def _run(latency_ms: float, duration: float, folder: Path) -> dict[str, float]:
     ]
     emulator_run = bench.emulator_args(
         duration,
-        *("--engine", "external", "--engine-silence-periods", "50", "--quiet"),
+        *("--engine", "external", "--engine-silence-periods", "50"),
         *("--summary-json", str(summary), "--truth", str(truth)),
         cycle="hhddt_transient",
     )
-    with running("emulator.engine.cli", engine_run):
+    # Their stderr (the loop's too-slow warnings among it) goes to logs beside the figures.
+    with running("emulator.engine.cli", engine_run, log=folder / f"{latency_ms:g}.engine.log"):
         time.sleep(1.0)
-        with running("emulator.cli", emulator_run) as emulator:
+        with running("emulator.cli", emulator_run, log=folder / f"{latency_ms:g}.emulator.log") as emulator:
             status = wait_for(emulator, duration + 60)
     figures = json.loads(summary.read_text())
     figures["status"] = status
