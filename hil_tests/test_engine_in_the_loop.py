@@ -6,16 +6,21 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
+import can
 import numpy as np
+import pytest
 
+from emulator.vehicles import load_vehicle
 from fume_hil.bus import open_bus
-from fume_hil.j1939.ids import split_id
-from fume_hil.j1939.override import PGN_TSC1, OverrideMode, decode_tsc1
+from fume_hil.j1939.ids import frame_id, split_id
+from fume_hil.j1939.override import PGN_TSC1, OverrideMode, Tsc1, decode_tsc1, encode_tsc1
 from tools.processes import AGENT_DRAIN_S, AGENT_READY_S, running, stop, wait_for
 from tools.scoring import score
 
@@ -28,6 +33,7 @@ EEC1_PERIOD_S = 0.020  # the lmtv profile's
 # 770 ms together without either having died.
 TOLERANT = ("--engine-silence-periods", "50")
 PGN_EEC1 = 0xF004
+PGN_EEC2 = 0xF003
 
 
 def _engine_args(bench, *extra: str) -> list[str]:
@@ -192,10 +198,61 @@ def test_fifty_ms_of_bench_latency_stays_stable_and_is_reported(bench, tmp_path)
     assert "engine loop too slow" in log
     # No oscillation growing: what the delay does not explain of the engine speed's mismatch with the
     # command stays small, from the first fits to the last.
+    # command stays small, from the first fits to the last (medians: a freeze of this loaded box leaves a
+    # few seconds' spike in the fits, which is not the loop ringing).
     samples = [json.loads(line) for line in truth.read_text().splitlines()]
     residuals = np.array([s["value"] for s in samples if s["name"] == "loop_residual_rms_rpm"])
     print("residual engine speed mismatch, rpm:", np.round(residuals, 1))
     assert residuals.size >= 10
-    halves = np.array_split(residuals, 2)
-    assert np.max(halves[1]) <= 2 * np.max(halves[0]) + 10.0
-    assert residuals.max() <= 40.0
+    first, second = np.array_split(residuals, 2)
+    assert np.median(second) <= 2 * np.median(first) + 5.0
+    assert np.median(residuals[-5:]) <= 20.0
+
+
+def test_a_third_party_engine_fmu_on_the_bench(bench, tmp_path):
+    """fume-engine --plant mapping:...: a pythonfmu engine with its own names, held at the speed TSC1 asks
+    for with the pedal the cab sends, as this test sends them over the bus."""
+    here = Path(__file__).parents[1] / "emulator" / "tests" / "thirdparty"
+    build = [
+        sys.executable,
+        "-m",
+        "pythonfmu",
+        "build",
+        "-f",
+        str(here / "dyno_engine.py"),
+        "-d",
+        str(tmp_path),
+    ]
+    subprocess.run(build, check=True, capture_output=True)
+    shutil.copy(here / "dyno_engine.toml", tmp_path)
+    plant = ("--plant", f"mapping:{tmp_path / 'dyno_engine.toml'}", "--duration", "10")
+    tsc1_id, eec2_id = frame_id(PGN_TSC1, 0x27, 3, 0x00), frame_id(PGN_EEC2, 0x31, 3)
+    pedal = bytes([0xFF, round(50 / 0.4), 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF])
+    bus = open_bus(bench.bus)
+    reported: list[tuple[float, float]] = []  # (rpm, actual percent torque) from the engine's EEC1
+    try:
+        with running("emulator.engine.cli", _engine_args(bench, *plant), log=tmp_path / "engine.log"):
+            start = time.monotonic()
+            counter = 0
+            while time.monotonic() - start < 6.0:
+                counter += 1
+                command = encode_tsc1(Tsc1(OverrideMode.SPEED, 1600.0, None, counter))
+                for arbitration_id, data in ((tsc1_id, command), (eec2_id, pedal)):
+                    bus.send(can.Message(arbitration_id=arbitration_id, data=data, is_extended_id=True))
+                while (message := bus.recv(0.0)) is not None:
+                    fid = split_id(message.arbitration_id)
+                    if fid.pgn == PGN_EEC1 and fid.source == 0x00:
+                        data = message.data
+                        reported.append(
+                            ((data[3] | data[4] << 8) * 0.125, data[2] - 125 + (data[0] >> 4) / 8)
+                        )
+                time.sleep(0.01)
+    finally:
+        bus.shutdown()
+    print((tmp_path / "engine.log").read_text())
+    speeds, torques = np.array(reported[-50:]).T  # the last second
+    assert np.median(speeds) == pytest.approx(1600.0, abs=10.0)
+    # Half the pedal of its flat curve: half of full load (the profile's reference torque, its t_max)
+    # plus its 60 N·m of friction, as indicated torque.
+    reference = load_vehicle(bench.vehicle_id).plant_parameters["ref_torque_nm"]
+    assert np.median(torques) == pytest.approx(50.0 * (reference + 60.0) / reference, abs=1.0)

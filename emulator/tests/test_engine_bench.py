@@ -1,10 +1,5 @@
 """fume-engine's engine on its emulated dynamometer, stepped in-process: what it obeys and how it lets go."""
 
-import shutil
-import subprocess
-import sys
-from pathlib import Path
-
 import pytest
 
 from bus_profiles import load_bus_profile
@@ -108,36 +103,3 @@ def test_injected_command_latency_delays_what_the_absorber_obeys():
                 bench._take(arbitration_id, data, t)
             seen.append(bench._advance(t, DT))
         assert seen[:5] == [AbsorberMode.RELEASED] * 5 and seen[5:] == [AbsorberMode.SPEED] * 5
-
-
-def test_a_third_party_engine_fmu_runs_on_the_bench(tmp_path):
-    """fume-engine --plant mapping:...: a pythonfmu engine with its own names, bound by a mapping file."""
-    here = Path(__file__).parent / "thirdparty"
-    build = [
-        sys.executable,
-        "-m",
-        "pythonfmu",
-        "build",
-        "-f",
-        str(here / "dyno_engine.py"),
-        "-d",
-        str(tmp_path),
-    ]
-    subprocess.run(build, check=True, capture_output=True)
-    shutil.copy(here / "dyno_engine.toml", tmp_path)
-    with open_plant(f"mapping:{tmp_path / 'dyno_engine.toml'}") as plant:
-        settings = EngineBenchSettings(0x00, 0x00, DEFAULT_LOAD_PGN)
-        parameters = load_vehicle("lmtv").parameters_for(0)
-        bench = EngineBench(settings, engine_side(load_bus_profile("lmtv")), plant, parameters, 1)
-        t = _run(bench, 2.0, _pedal(0.5), _tsc1(OverrideMode.SPEED, speed=1600.0))
-        state = bench.state
-        assert state["engine_speed_rpm"] == pytest.approx(1600.0, abs=5.0)
-        # Half the pedal of a flat curve: half of full load plus friction, less friction, net.
-        full, friction = (
-            parameters["ref_torque_nm"],
-            state["friction_torque_pct"] * parameters["ref_torque_nm"] / 100,
-        )
-        assert state["engine_torque_nm"] == pytest.approx(0.5 * (full + friction) - friction, rel=0.01)
-        assert bench.absorber.torque_nm == pytest.approx(state["engine_torque_nm"], rel=0.02)
-        _run(bench, 3.0, _pedal(0.0), _tsc1(OverrideMode.DISABLED), start=t)
-        assert state["engine_speed_rpm"] == pytest.approx(parameters["idle_rpm"], abs=40.0)
