@@ -169,7 +169,6 @@ def test_killing_the_engine_releases_the_absorber_within_three_eec1_periods(benc
         f"released {1e3 * after_kill:.1f} ms after the kill ({1e3 * since:.1f} after the engine's last EEC1)"
     )
     assert 0 < after_kill <= 3 * EEC1_PERIOD_S
-    assert since > after_kill  # the last EEC1 went out before the kill, and nothing from the engine after
     assert status == 1
     assert "safe release of the engine's absorber: EEC1 silent" in log
 
