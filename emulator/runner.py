@@ -11,12 +11,14 @@ import gc
 import heapq
 import math
 import queue
+import sys
 import threading
 import time
 from array import array
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import can
 import numpy as np
@@ -33,6 +35,9 @@ from emulator.sensors import SensorFault
 from emulator.sinks import FrameSink, TruthSink
 from emulator.vehicles import VehicleProfile
 from fume_hil.j1939.transport import TimedFrame
+
+if TYPE_CHECKING:
+    from emulator.engine.link import EngineLink, LoopFigures
 
 G = 9.80665
 TRUTH_PERIOD_S = 0.1
@@ -80,6 +85,8 @@ class RunSummary:
     network: NetworkStats = field(default_factory=NetworkStats)
     pending_events: tuple[str, ...] = ()  # scenario events that never began
     advice_followed: tuple[tuple[float, str, float], ...] = ()  # (t, kind, value) as the driver took it
+    engine_loop: LoopFigures | None = None  # around an external engine: the loop's timing
+    safe_release: str | None = None  # why the external engine's absorber was released, if it was
 
     @property
     def bus_load(self) -> float:
@@ -97,6 +104,14 @@ class RunSummary:
             "distance_m": self.distance_m,
             "advice_followed": len(self.advice_followed),
         }
+        if self.engine_loop is not None and self.engine_loop.ages_ms:
+            ages = self.engine_loop.ages_ms
+            figures["engine_data_age_p50_ms"], figures["engine_data_age_p99_ms"] = np.percentile(
+                ages, [50, 99]
+            )
+            if self.engine_loop.delays_ms:
+                figures["engine_response_delay_ms"] = float(np.median(self.engine_loop.delays_ms))
+            figures["engine_loop_too_slow_s"] = self.engine_loop.too_slow_s
         if self.lateness_ms.size:
             p50, p99 = np.percentile(self.lateness_ms, [50, 99])
             figures |= {"lateness_p50_ms": p50, "lateness_p99_ms": p99}
@@ -117,15 +132,22 @@ class RunSummary:
         counters.update(self.network.transport_counters)
         if counters:
             lines.append("network: " + ", ".join(f"{key}={value}" for key, value in sorted(counters.items())))
-        for message in self.network.received:
+        # The same message again and again (an external engine's EC1 every few seconds) is one line.
+        received = Counter((m.pgn, m.source, m.data) for m in self.network.received)
+        for (pgn, source, data), count in received.items():
+            times = f" (x{count})" if count > 1 else ""
             lines.append(
-                f"received by transport: PGN {message.pgn:#06x} from {message.source:#04x}, "
-                f"{len(message.data)} bytes: {message.data.hex()}"
+                f"received by transport: PGN {pgn:#06x} from {source:#04x}, "
+                f"{len(data)} bytes: {data.hex()}{times}"
             )
         for t, kind, value in self.advice_followed:
             lines.append(f"followed advice at {t:.1f} s: {kind} {value:g}")
         if self.pending_events:
             lines.append("scenario events that never began: " + ", ".join(self.pending_events))
+        if self.engine_loop is not None:
+            lines.append(self.engine_loop.describe())
+        if self.safe_release is not None:
+            lines.append(f"safe release of the engine's absorber: {self.safe_release}")
         figures = self.figures(bitrate)
         if "lateness_p99_ms" in figures:
             lines.append(
@@ -135,12 +157,27 @@ class RunSummary:
         return "\n".join(lines)
 
 
+ENGINE_READY_TIMEOUT_S = 10.0
+ENGINE_REQUEST_PERIOD_S = 1.0
+ENGINE_POLL_S = 0.005  # the bus reader looks this often, so the engine's silence is seen within a step
+EXTERNAL_TORQUE_INPUT = "external_torque_nm"
+
+
 class Emulation:
-    def __init__(self, settings: RunSettings, plant: Plant) -> None:
+    def __init__(self, settings: RunSettings, plant: Plant, engine: EngineLink | None = None) -> None:
+        """``engine``: run as the vehicle around an external engine on the bus, which it links to."""
         self.settings = settings
         self.plant = plant
+        self.engine = engine
         params = settings.vehicle.parameters_for(settings.payload_kg)
         params["initial_speed_mps"] = settings.cycle.speed_at(0.0)
+        if engine is not None:
+            if (
+                EXTERNAL_TORQUE_INPUT not in plant.extra_input_names
+                or "coupling" not in plant.parameter_names
+            ):
+                raise ValueError("this plant cannot run around an external engine (no coupling parameter)")
+            params["coupling"] = 1.0
         # The profile describes the vehicle to the driver and the ECUs; the plant takes what it knows.
         plant.initialize({name: value for name, value in params.items() if name in plant.parameter_names})
         self.names = plant.output_names
@@ -213,8 +250,12 @@ class Emulation:
         dt = settings.step_s
         end = settings.end_s
         steps = round(end / dt)
-        outbox = _Outbox(frames, realtime)
-        inbox = _Inbox(frames.bus) if realtime and frames.bus is not None else None
+        outbox = Outbox(frames, realtime)
+        if self.engine is not None:
+            poll_s, alarm = ENGINE_POLL_S, self.engine.silent
+        else:
+            poll_s, alarm = 0.05, None
+        inbox = Inbox(frames.bus, poll_s, alarm) if realtime and frames.bus is not None else None
         tick_lateness = np.empty(steps + 1) if realtime else np.empty(0)
         speed_error_sq = 0.0
         next_truth = 0.0
@@ -223,6 +264,15 @@ class Emulation:
         next_progress = 0.0
         network = self.network
         followed: list[tuple[float, str, float]] = []
+        engine = self.engine
+        if engine is not None:
+            if inbox is None:
+                raise ValueError("an external engine needs a live bus")
+            try:
+                self._wait_for_engine(frames, inbox)
+            except BaseException:
+                inbox.close()
+                raise
 
         # The loop makes a few short-lived tuples per frame and no reference cycles worth chasing:
         # a collector pass every 700 allocations only costs time (and live, jitter).
@@ -243,13 +293,20 @@ class Emulation:
             for step in range(steps + 1):
                 t = step * dt
                 if realtime:
-                    outbox.sleep_until(t)
+                    # An engine falling silent wakes the loop early: its release does not wait for a step.
+                    while not outbox.sleep_until(t, None if engine is None else inbox.alarmed):
+                        inbox.alarmed.clear()
+                        self._drain(t, inbox, outbox)
+                        self._supervise_engine(t, frames, inbox)
                     tick_lateness[step] = (time.perf_counter() - outbox.wall_start - t) * 1e3
                 outbox.send_due(t)
                 if inbox is not None:
-                    for arbitration_id, data in inbox.drain():
-                        outbox.queue(t, network.receive(arbitration_id, data, t, self.state))
+                    self._drain(t, inbox, outbox)
                     outbox.send_due(t)
+                if engine is not None:
+                    self._supervise_engine(t, frames, inbox)
+                    if engine.release_done(t):
+                        break
                 if t >= next_truth - 1e-9:
                     if advice is not None:
                         for sample in advice.drain():
@@ -266,6 +323,15 @@ class Emulation:
                     if realtime:
                         recent = tick_lateness[stats_step : step + 1]
                         stats["schedule_lateness_p99_ms"] = float(np.percentile(recent, 99))
+                    if engine is not None:
+                        stats.update(engine.period_figures(time.time()))
+                        if stats.get("loop_too_slow"):
+                            print(
+                                f"engine loop too slow at {t:.0f} s: data age p99 "
+                                f"{stats.get('loop_data_age_p99_ms', 0):.0f} ms + response delay "
+                                f"{stats.get('loop_response_delay_ms', 0):.0f} ms",
+                                file=sys.stderr,
+                            )
                     truth.publish(t, stats)
                     next_stats += STATS_PERIOD_S
                     stats_bits, stats_step = frames.bits, step + 1
@@ -275,9 +341,12 @@ class Emulation:
                 if step == steps:
                     break
                 speed_before = self.state["speed_mps"]
-                self._advance(t, dt)
-                speed_error = self.driver.target - speed_before
-                speed_error_sq += speed_error * speed_error
+                if engine is None or engine.fault is None:
+                    self._advance(t, dt)
+                    speed_error = self.driver.target - speed_before
+                    speed_error_sq += speed_error * speed_error
+                else:
+                    self.state["accel_pedal"] = 0.0  # released: the cab's pedal goes up with the absorber
                 network.observe(t + dt, self.state)
                 # Faults due at the next instant act on the frames built for it and on the next step.
                 if faults is not None:
@@ -286,6 +355,9 @@ class Emulation:
                 # then the next tick's, built now, ahead of their deadline.
                 outbox.send_due(t + dt - 1e-9)
                 outbox.queue(t + dt, network.tick(t + dt, self.state))
+                if engine is not None:
+                    speed = self.state["engine_speed_rpm"]
+                    outbox.queue(t + dt, engine.commands(t + dt, speed, time.time()))
         except KeyboardInterrupt:
             pass
         finally:
@@ -305,19 +377,60 @@ class Emulation:
             lateness_ms=np.asarray(outbox.lateness_ms, dtype=float),
             network=network.stats,
             advice_followed=tuple(followed),
+            engine_loop=None if engine is None else engine.figures,
+            safe_release=None if engine is None else engine.fault,
             pending_events=tuple(
                 f"{event.name} ({event.kind})" for event in (self.faults.pending() if self.faults else ())
             ),
         )
+
+    def _drain(self, t: float, inbox: Inbox, outbox: Outbox) -> None:
+        """Other nodes' frames: to the network (claims, requests, transport) and to the external engine."""
+        for arbitration_id, data, arrived in inbox.drain():
+            outbox.queue(t, self.network.receive(arbitration_id, data, t, self.state))
+            if self.engine is not None:
+                self.engine.receive(arbitration_id, data, arrived)
+
+    def _supervise_engine(self, t: float, frames: FrameSink, inbox: Inbox) -> None:
+        engine = self.engine
+        was_released = engine.fault is not None
+        engine.supervise(t, time.time(), inbox.caught_up_to)
+        if engine.fault is not None and not was_released:
+            # The release goes out at once, not at the next step's deadline.
+            for frame in engine.commands(t, self.state["engine_speed_rpm"], time.time()):
+                frames.emit(t, frame.arbitration_id, frame.data)
+
+    def _wait_for_engine(self, frames: FrameSink, inbox: Inbox) -> None:
+        """Until the external engine's EEC1 and EC1 have arrived, asking for EC1 every second."""
+        engine = self.engine
+        start = time.perf_counter()
+        next_request = start
+        while not engine.ready:
+            now = time.perf_counter()
+            if now - start > ENGINE_READY_TIMEOUT_S:
+                raise EngineNotFound(
+                    f"no engine on the bus: no EEC1 and EC1 from {engine.settings.engine_address:#04x} "
+                    f"within {ENGINE_READY_TIMEOUT_S:g} s"
+                )
+            if now >= next_request:
+                frames.emit(0.0, *engine.request_configuration())
+                next_request += ENGINE_REQUEST_PERIOD_S
+            for arbitration_id, data, arrived in inbox.drain():
+                engine.receive(arbitration_id, data, arrived)
+            time.sleep(0.005)
 
     def _advance(self, t: float, dt: float) -> None:
         s = self.state
         grade = self.settings.cycle.grade_at_distance(s["distance_m"])
         pedal, brake = self.driver.command(t, dt, s["speed_mps"], grade)
         self.plant.set_inputs(pedal, brake, grade)
+        if self.engine is not None:
+            self.plant.set_input(EXTERNAL_TORQUE_INPUT, self.engine.torque_nm)
         self.plant.step(dt)
         fuel_before, distance_before = s["fuel_used_l"], s["distance_m"]
         s.update(zip(self.names, self.plant.read().tolist(), strict=True))
+        if self.engine is not None:
+            self.engine.overlay(s, dt)
         s["accel_pedal"], s["brake_pedal"], s["grade"] = pedal, brake, grade
         rpm = s["engine_speed_rpm"]
         if rpm > 0:
@@ -327,7 +440,11 @@ class Emulation:
         s["total_fuel_l"] += s["fuel_used_l"] - fuel_before
 
 
-class _Outbox:
+class EngineNotFound(RuntimeError):
+    """The external engine never showed up on the bus."""
+
+
+class Outbox:
     """Frames waiting for their time: sent at it in real time, stamped with it into a log otherwise."""
 
     def __init__(self, frames: FrameSink, realtime: bool) -> None:
@@ -351,10 +468,15 @@ class _Outbox:
                 # which is time order, since everything due earlier has been written already.
                 self.frames.emit(t, arbitration_id, data)
 
-    def sleep_until(self, t: float) -> None:
+    def sleep_until(self, t: float, wake: threading.Event | None = None) -> bool:
+        """Sleep until ``t``; False if ``wake`` was set first."""
         delay = self.wall_start + t - time.perf_counter()
-        if delay > 0:
+        if delay <= 0:
+            return True
+        if wake is None:
             time.sleep(delay)
+            return True
+        return not wake.wait(delay)
 
     def send_due(self, until: float) -> None:
         heap, now, limit = self._heap, self._now, until + 1e-9
@@ -373,12 +495,22 @@ class _Outbox:
             self.frames.emit(due, arbitration_id, data)
 
 
-class _Inbox:
+class Inbox:
     """Frames other nodes put on the bus, read by a thread so the loop never blocks on the bus."""
 
-    def __init__(self, bus: can.BusABC) -> None:
+    def __init__(
+        self, bus: can.BusABC, poll_s: float = 0.05, alarm: Callable[[float], bool] | None = None
+    ) -> None:
+        """``poll_s``: how long one read waits for a frame, so how stale ``caught_up_to`` may be;
+        ``alarm(caught_up_to)``, asked after every read, sets ``alarmed`` when it returns True."""
         self._bus = bus
-        self._queue: queue.SimpleQueue[tuple[int, bytes]] = queue.SimpleQueue()
+        self._poll_s = poll_s
+        self._alarm = alarm
+        self.alarmed = threading.Event()
+        # Wall-clock time up to which every frame on the bus has been read: a frame's receive timestamp,
+        # or now when a read found nothing. A silence on the bus is only a silence up to this instant.
+        self.caught_up_to = time.time()
+        self._queue: queue.SimpleQueue[tuple[int, bytes, float]] = queue.SimpleQueue()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._read, name="bus-reader", daemon=True)
         self._thread.start()
@@ -386,13 +518,21 @@ class _Inbox:
     def _read(self) -> None:
         while not self._stop.is_set():
             try:
-                message = self._bus.recv(timeout=0.05)
+                message = self._bus.recv(timeout=self._poll_s)
             except can.CanError:
                 continue
-            if message is not None and message.is_extended_id and not message.is_error_frame:
-                self._queue.put((message.arbitration_id, bytes(message.data)))
+            if message is None:
+                self.caught_up_to = time.time()
+            elif message.is_extended_id and not message.is_error_frame:
+                # The receive timestamp (the kernel's, on socketcan and udp_multicast): how old the data is
+                # does not depend on when this thread got to run.
+                self._queue.put((message.arbitration_id, bytes(message.data), message.timestamp))
+                self.caught_up_to = message.timestamp
+            if self._alarm is not None and self._alarm(self.caught_up_to):
+                self.alarmed.set()
 
-    def drain(self) -> list[tuple[int, bytes]]:
+    def drain(self) -> list[tuple[int, bytes, float]]:
+        """(arbitration id, data, wall-clock receive timestamp) of every frame since the last call."""
         items = []
         while True:
             try:
