@@ -13,6 +13,7 @@ import sys
 
 from fume_hil.errors import InputError
 from fume_hil.j1939.override import DEFAULT_LOAD_PGN, check_load_pgn
+from fume_hil.realtime import add_realtime_argument, apply_realtime
 
 
 def _address(text: str) -> int:
@@ -52,6 +53,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "--report-latency-ms", type=float, default=0.0, help="injected: frames leave this late"
     )
     parser.add_argument("--quiet", action="store_true", help="no summary")
+    add_realtime_argument(parser)
     parser.set_defaults(func=run)
 
 
@@ -77,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
     from fume_hil.bus import default_spec, open_bus
 
     _check(args)
+    apply_realtime(args.realtime_priority, "fume-engine")
     try:
         vehicle = load_vehicle(args.vehicle)
     except ProfileError as err:
