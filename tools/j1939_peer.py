@@ -2,10 +2,11 @@
 
 ``python -S tools/j1939_peer.py vcan0 OUT.jsonl [--duration S]`` binds a promiscuous ``CAN_J1939`` socket
 (no name, no address: it claims nothing and sends nothing) and writes one JSON object per message the
-kernel hands up: ``{"t", "pgn", "source", "destination", "source_name", "priority", "data"}`` (data in hex;
-``source_name`` is the NAME the kernel has learnt for that address from its claim, 0 before one). Messages
-over 8 bytes arrive reassembled by the kernel's transport protocol. Stops on SIGTERM/SIGINT or after
-``--duration``. Standard library only, so that it starts quickly under CPU emulation.
+kernel hands up: ``{"t", "pgn", "source", "destination", "source_name", "priority", "data"}``, with ``t``
+the kernel's receive time, data in hex and ``source_name`` the NAME the kernel had tied to that address
+from its claim (0 before one). Messages over 8 bytes arrive reassembled by the kernel's transport
+protocol. Stops on SIGTERM/SIGINT or after ``--duration``. Standard library only, so that it starts
+quickly under CPU emulation.
 """
 
 from __future__ import annotations
@@ -14,35 +15,39 @@ import argparse
 import json
 import signal
 import socket
+import struct
 import sys
 import time
 
 SOL_CAN_J1939 = 100 + socket.CAN_J1939  # SOL_CAN_BASE + CAN_J1939; Python does not export it
 MAX_TP_MESSAGE = 1785  # the transport protocol's largest message (255 packets of 7 bytes)
 POLL_S = 0.2
+TIMEVAL = struct.Struct("@ll")  # struct timeval of SCM_TIMESTAMP
 
 
 def open_peer(interface: str) -> socket.socket:
     peer = socket.socket(socket.AF_CAN, socket.SOCK_DGRAM, socket.CAN_J1939)
     peer.setsockopt(SOL_CAN_J1939, socket.SO_J1939_PROMISC, 1)
+    peer.setsockopt(socket.SOL_SOCKET, socket.SO_TIMESTAMP, 1)  # the kernel's receive time, not ours
     peer.bind((interface, socket.J1939_NO_NAME, socket.J1939_NO_PGN, socket.J1939_NO_ADDR))
     peer.settimeout(POLL_S)
     return peer
 
 
 def receive(peer: socket.socket) -> dict[str, object]:
-    ancillary = socket.CMSG_SPACE(8) + 2 * socket.CMSG_SPACE(1)
+    ancillary = socket.CMSG_SPACE(TIMEVAL.size) + socket.CMSG_SPACE(8) + 2 * socket.CMSG_SPACE(1)
     data, cmsgs, _, (_, name, pgn, source) = peer.recvmsg(MAX_TP_MESSAGE, ancillary)
-    destination, priority = socket.J1939_NO_ADDR, None
+    destination, priority, received = socket.J1939_NO_ADDR, None, time.time()
     for level, kind, value in cmsgs:
-        if level != SOL_CAN_J1939:
-            continue
-        if kind == socket.SCM_J1939_DEST_ADDR:
+        if (level, kind) == (socket.SOL_SOCKET, socket.SCM_TIMESTAMP):
+            seconds, microseconds = TIMEVAL.unpack(value)
+            received = seconds + microseconds * 1e-6
+        elif (level, kind) == (SOL_CAN_J1939, socket.SCM_J1939_DEST_ADDR):
             destination = value[0]
-        elif kind == socket.SCM_J1939_PRIO:
+        elif (level, kind) == (SOL_CAN_J1939, socket.SCM_J1939_PRIO):
             priority = value[0]
     return {
-        "t": time.time(),
+        "t": received,
         "pgn": pgn,
         "source": source,
         "destination": destination,

@@ -33,6 +33,9 @@ GUEST_MODULES = ("vcan", "can-raw", "can-j1939")
 INTERFACE = "vcan0"
 DEFAULT_MEMORY = "2G"
 STATUS_FILE = "status"
+# Under CPU emulation a process can lose the CPU for seconds: the guest's sockets get receive queues of
+# several seconds of bus traffic (the default 208 KiB holds about 270 CAN frames), so nothing is dropped.
+GUEST_RECEIVE_QUEUE_BYTES = 8 << 20
 
 
 def cache_dir() -> Path:
@@ -161,6 +164,7 @@ def guest_script(kit: VmKit, command: str, cwd: Path, status: Path) -> str:
         [
             "#!/bin/sh",
             f"{modules} || exit 1",
+            f"echo {GUEST_RECEIVE_QUEUE_BYTES} > /proc/sys/net/core/rmem_default",
             f"ip link add {INTERFACE} type vcan && ip link set {INTERFACE} up || exit 1",
             f"export PATH={shlex.quote(str(kit.can_utils_bin))}:$PATH",
             f"cd {shlex.quote(str(cwd))} || exit 1",
