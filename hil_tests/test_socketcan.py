@@ -180,12 +180,17 @@ def test_candump_log_decodes_through_the_agent(vcan_run: VcanRun, tmp_path: Path
     done = subprocess.run([*agent, "--no-zenoh"], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     print(done.stderr)
-    assert int(re.search(r"^frames (\d+),", done.stderr, re.M)[1]) == len(vcan_run.wire())
-    # candump and the live agent had the kernel's receive time of each frame: the same estimates.
+    assert int(re.search(r"^frames (\d+),", done.stdout + done.stderr, re.M)[1]) == len(vcan_run.wire())
+    # candump and the live agent had the kernel's receive time of each frame, so the estimates agree (up
+    # to where the live agent's smoothing windows fell): at the end, and at the last instant both estimated.
     live = by_name(read_jsonl(vcan_run.out / "estimates.jsonl"))
     offline = by_name(read_jsonl(replayed))
-    for name in ("mass_kg", "grade", "speed_mps"):
-        assert offline[name][-1].value == pytest.approx(live[name][-1].value, rel=1e-3, abs=1e-4), name
+    assert offline["mass_kg"][-1].value == pytest.approx(live["mass_kg"][-1].value, rel=0.01)
+    for name, tolerance in (("grade", 0.002), ("speed_mps", 0.01)):
+        at = {sample.extra["t_ref"]: sample.value for sample in offline[name]}
+        both = [(s.extra["t_ref"], s.value) for s in live[name] if s.extra["t_ref"] in at]
+        assert both[-1][0] >= live[name][-1].extra["t_ref"] - 5.0, name
+        assert at[both[-1][0]] == pytest.approx(both[-1][1], abs=tolerance), name
 
     skip_unless_real_time(vcan_run.summary())
     truth = by_name(read_jsonl(vcan_run.out / "truth.jsonl"))

@@ -22,13 +22,14 @@ import time
 SOL_CAN_J1939 = 100 + socket.CAN_J1939  # SOL_CAN_BASE + CAN_J1939; Python does not export it
 MAX_TP_MESSAGE = 1785  # the transport protocol's largest message (255 packets of 7 bytes)
 POLL_S = 0.2
+SO_TIMESTAMP = 29  # <asm-generic/socket.h> (also SCM_TIMESTAMP); Python does not export it
 TIMEVAL = struct.Struct("@ll")  # struct timeval of SCM_TIMESTAMP
 
 
 def open_peer(interface: str) -> socket.socket:
     peer = socket.socket(socket.AF_CAN, socket.SOCK_DGRAM, socket.CAN_J1939)
     peer.setsockopt(SOL_CAN_J1939, socket.SO_J1939_PROMISC, 1)
-    peer.setsockopt(socket.SOL_SOCKET, socket.SO_TIMESTAMP, 1)  # the kernel's receive time, not ours
+    peer.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMP, 1)  # the kernel's receive time, not ours
     peer.bind((interface, socket.J1939_NO_NAME, socket.J1939_NO_PGN, socket.J1939_NO_ADDR))
     peer.settimeout(POLL_S)
     return peer
@@ -39,7 +40,7 @@ def receive(peer: socket.socket) -> dict[str, object]:
     data, cmsgs, _, (_, name, pgn, source) = peer.recvmsg(MAX_TP_MESSAGE, ancillary)
     destination, priority, received = socket.J1939_NO_ADDR, None, time.time()
     for level, kind, value in cmsgs:
-        if (level, kind) == (socket.SOL_SOCKET, socket.SCM_TIMESTAMP):
+        if (level, kind) == (socket.SOL_SOCKET, SO_TIMESTAMP):
             seconds, microseconds = TIMEVAL.unpack(value)
             received = seconds + microseconds * 1e-6
         elif (level, kind) == (SOL_CAN_J1939, socket.SCM_J1939_DEST_ADDR):

@@ -27,6 +27,13 @@ from tools import vcan_vm
 PEER_SCRIPT = Path(__file__).with_name("j1939_peer.py")
 AGENT_READY_TIMEOUT_S = 300  # the agent's imports under CPU emulation (about a minute when idle)
 AGENT_DRAIN_S = 3  # the agent releases estimates a couple of seconds after the frames
+# Under CPU emulation the agent may still be reading its receive queue when the emulator ends: it is
+# stopped only once it has been idle (less than this much CPU in a second, in clock ticks) for a while.
+AGENT_IDLE_TICKS_PER_S = 10
+AGENT_IDLE_S = 2
+# The emulator's pace is what real time means here; the agent reads kernel-stamped frames from a deep
+# queue (tools.vcan_vm), so it may lag and catch up. It yields the CPU to the emulator.
+AGENT_NICENESS = 10
 PACKAGES = ("fume_hil", "emulator", "fume_agent", "bus_profiles", "drive_cycles", "tools")
 
 
@@ -111,6 +118,20 @@ echo "$waited" > {out}/{what}_ready_s
 """
 
 
+def _wait_until_idle(pid: str, out: str) -> str:
+    """Shell lines: wait until process ``pid`` has used little CPU for AGENT_IDLE_S seconds (it has read
+    everything queued for it); the seconds waited to a file."""
+    ticks = f"$(awk '{{print $14 + $15}}' /proc/{pid}/stat)"
+    return f"""waited=0; idle=0; last={ticks}
+while [ $idle -lt {AGENT_IDLE_S} ] && [ $waited -lt {AGENT_READY_TIMEOUT_S} ]; do
+  sleep 1; waited=$((waited + 1)); now={ticks}
+  if [ $((now - last)) -lt {AGENT_IDLE_TICKS_PER_S} ]; then idle=$((idle + 1)); else idle=0; fi
+  last=$now
+done
+echo "$waited" > {out}/agent_drained_s
+"""
+
+
 def script(out: Path, workload: Workload) -> str:
     """The shell script of the run, writing into ``out``."""
     python = shlex.quote(sys.executable)
@@ -151,12 +172,13 @@ peer=$!
 candump -L {interface} > {o}/candump.log 2> {o}/candump.err &
 dump=$!
 {_wait_for_receivers("$before", "candump", o)}
-{python} -m fume_agent.cli {shlex.join(agent)} > {o}/agent.log 2>&1 &
+nice -n {AGENT_NICENESS} {python} -m fume_agent.cli {shlex.join(agent)} > {o}/agent.log 2>&1 &
 agent=$!
 {_wait_for_receivers("$((before + 1))", "agent", o)}
 {python} -m emulator.cli {shlex.join(emulator)} > {o}/emulator.log 2>&1
 echo $? > {o}/emulator.status
 sleep {AGENT_DRAIN_S}
+{_wait_until_idle("$agent", o)}
 kill -TERM $agent; wait $agent; echo $? > {o}/agent.status
 kill -INT $dump $peer; wait $dump; echo $? > {o}/candump.status; wait $peer; echo $? > {o}/peer.status
 """
