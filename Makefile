@@ -6,14 +6,20 @@ PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 
-.PHONY: demo test setup browser clean
+.PHONY: demo test test-socketcan setup browser vm clean
 
 demo: setup
 	$(PY) -m tools.cli demo
 
-test: setup browser
+test: setup browser vm
 	$(PY) -m ruff check .
-	$(PY) -m pytest
+	$(PY) -m pytest -m "not socketcan"
+	$(MAKE) test-socketcan
+
+# The tests on a real SocketCAN vcan0: this kernel's, or Debian's kernel booted under QEMU (a few
+# minutes of CPU emulation); without either they say why and skip.
+test-socketcan: setup vm
+	$(PY) -m pytest -m socketcan hil_tests/test_socketcan.py
 
 # Debian's Chromium for the web-viewer screenshot test; where it cannot be installed (not root, no
 # apt) that one test says so and skips.
@@ -22,6 +28,11 @@ browser:
 		(DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null 2>&1 || \
 		 (apt-get update -qq >/dev/null 2>&1 && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null 2>&1)) ; } || \
 		echo "chromium not installed: the web-viewer test will skip"
+
+# QEMU and kmod from Debian (as root), and the VM's kernel, busybox and can-utils into the cache
+# (~/.cache/fume-hil/vm), fetched once; where that cannot be done the SocketCAN tests say so and skip.
+vm: setup
+	@$(PY) -m tools.vcan_vm --prepare --install || echo "no VM for SocketCAN: the SocketCAN tests will skip"
 
 setup: $(VENV)/.installed
 

@@ -208,10 +208,17 @@ def run_in_vm(
             "--exec",
             str(script),
         ]
+        # vng starts virtme-run by name: it must find the one installed beside it.
+        path = os.pathsep.join([str(Path(vng[0]).parent), os.environ.get("PATH", "")])
         output = log.open("w") if log is not None else None
         try:
             subprocess.run(
-                vng, stdin=subprocess.DEVNULL, stdout=output, stderr=subprocess.STDOUT, timeout=timeout_s
+                vng,
+                stdin=subprocess.DEVNULL,
+                stdout=output,
+                stderr=subprocess.STDOUT,
+                timeout=timeout_s,
+                env=dict(os.environ, PATH=path),
             )
         except subprocess.TimeoutExpired:
             return 124
@@ -224,7 +231,7 @@ def run_in_vm(
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m tools.vcan_vm", description=__doc__)
     parser.add_argument("--prepare", action="store_true", help="only fetch and unpack into the cache")
-    parser.add_argument("--install", action="store_true", help="with --prepare: apt-get install QEMU, kmod")
+    parser.add_argument("--install", action="store_true", help="apt-get install QEMU and kmod if missing")
     parser.add_argument("--rwdir", type=Path, action="append", default=[], help="writable in the VM")
     parser.add_argument("--memory", default=DEFAULT_MEMORY, help=f"guest memory (default {DEFAULT_MEMORY})")
     parser.add_argument("--timeout", type=float, default=900.0, help="seconds before the VM is stopped")
@@ -233,16 +240,16 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     command = args.command[1:] if args.command[:1] == ["--"] else args.command
     try:
-        if args.install:
+        if not command and not args.prepare:
+            raise InputError("command", "nothing to run (give it after --)")
+        if args.install and set(HOST_PACKAGES) & set(missing_host_tools()):
             install_host_packages()
+        if args.direct_if_possible and not args.prepare and host_has_vcan():
+            return subprocess.run(command).returncode
         kit = prepare()
         if args.prepare:
             print(f"kernel {kit.kernel_version} in {cache_dir()}")
             return 0
-        if not command:
-            raise InputError("command", "nothing to run (give it after --)")
-        if args.direct_if_possible and host_has_vcan():
-            return subprocess.run(command).returncode
         missing = missing_host_tools()
         if missing:
             raise InputError("vm", f"missing {', '.join(missing)}")
