@@ -5,9 +5,11 @@ On a kernel with vcan (a laptop, a bench) it runs here; elsewhere inside the VM 
 The run is one shell script, so that under CPU emulation nothing but the programs themselves costs time:
 the J1939 peer and candump start first (they must see the address claims), the agent next, and the
 emulator only once the kernel lists the agent's CAN socket among vcan0's receivers (importing the agent
-takes tens of seconds under emulation). Files: ``j1939.jsonl`` (what the kernel's stack delivered),
+takes tens of seconds under emulation). The agent runs niced below the emulator and is stopped only once
+it has read everything queued for it. Files: ``j1939.jsonl`` (what the kernel's stack delivered),
 ``candump.log`` (every frame, candump's log format), ``truth.jsonl``, ``estimates.jsonl``,
-``emulator.json`` (the emulator's summary), each program's log and exit status (``*.status``).
+``emulator.json`` (the emulator's summary), each program's log and exit status (``*.status``), and the
+seconds each wait took (``*_ready_s``, ``agent_drained_s``).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from __future__ import annotations
 import compileall
 import os
 import shlex
+import shutil
 import subprocess
 import sys
 from collections.abc import Mapping
@@ -193,7 +196,11 @@ def run(out: Path, workload: Workload, timeout_s: float = 900.0) -> str:
     run_script.chmod(0o755)
     _precompile()
     if vcan_vm.host_has_vcan():
-        subprocess.run(["sh", str(run_script)], check=True, timeout=timeout_s)
+        path = os.environ.get("PATH", "")
+        if shutil.which("candump") is None:
+            path = os.pathsep.join([str(vcan_vm.can_utils_bin()), path])
+        env = dict(os.environ, PATH=path)
+        subprocess.run(["sh", str(run_script)], check=True, timeout=timeout_s, env=env)
         return "native"
     console = out / "vm.log"
     status = vcan_vm.run_in_vm(f"sh {shlex.quote(str(run_script))}", [out], timeout_s=timeout_s, log=console)

@@ -138,8 +138,14 @@ def prepare(cache: Path | None = None) -> VmKit:
         _unpacked(cache, _kernel_package(), "kernel")
         kernels = sorted((cache / "kernel" / "boot").glob("vmlinuz-*"))
     busybox = _unpacked(cache, "busybox-static", "busybox") / "bin" / "busybox"
-    can_utils = _unpacked(cache, "can-utils", "can-utils") / "usr" / "bin"
-    return VmKit(kernels[-1], busybox, can_utils)
+    return VmKit(kernels[-1], busybox, can_utils_bin(cache))
+
+
+def can_utils_bin(cache: Path | None = None) -> Path:
+    """Where Debian's can-utils (candump, cansend) are: unpacked into the cache, fetched if need be."""
+    cache = cache or cache_dir()
+    cache.mkdir(parents=True, exist_ok=True)
+    return _unpacked(cache, "can-utils", "can-utils") / "usr" / "bin"
 
 
 def unavailable_reason(cache: Path | None = None) -> str | None:
