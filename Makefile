@@ -11,10 +11,11 @@ PY := $(VENV)/bin/python
 demo: setup
 	$(PY) -m tools.cli demo
 
+# The SocketCAN tests go first, so that the whole suite's summary is the last line.
 test: setup browser vm
 	$(PY) -m ruff check .
-	$(PY) -m pytest -m "not socketcan"
 	$(MAKE) test-socketcan
+	$(PY) -m pytest -m "not socketcan"
 
 # The tests on a real SocketCAN vcan0: this kernel's, or Debian's kernel booted under QEMU (a few
 # minutes of CPU emulation); without either they say why and skip.
