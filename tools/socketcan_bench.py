@@ -178,6 +178,10 @@ dump=$!
 nice -n {AGENT_NICENESS} {python} -m fume_agent.cli {shlex.join(agent)} > {o}/agent.log 2>&1 &
 agent=$!
 {_wait_for_receivers("$((before + 1))", "agent", o)}
+waited=0
+until grep -q listening {o}/peer.log || [ $waited -ge {AGENT_READY_TIMEOUT_S} ]; do
+  sleep 1; waited=$((waited + 1))
+done
 {python} -m emulator.cli {shlex.join(emulator)} > {o}/emulator.log 2>&1
 echo $? > {o}/emulator.status
 sleep {AGENT_DRAIN_S}
