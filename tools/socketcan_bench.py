@@ -28,7 +28,7 @@ from pathlib import Path
 from tools import vcan_vm
 
 PEER_SCRIPT = Path(__file__).with_name("j1939_peer.py")
-AGENT_READY_TIMEOUT_S = 300  # the agent's imports under CPU emulation (about a minute when idle)
+WAIT_TIMEOUT_S = 300  # for each program to get ready: the agent's imports take about a minute under emulation
 AGENT_DRAIN_S = 3  # the agent releases estimates a couple of seconds after the frames
 # Under CPU emulation the agent may still be reading its receive queue when the emulator ends: it is
 # stopped only once it has been idle (less than this much CPU in a second, in clock ticks) for a while.
@@ -114,7 +114,7 @@ def _raw_receivers() -> str:
 def _wait_for_receivers(count: str, what: str, out: str) -> str:
     """Shell lines: wait until vcan0 has more than ``count`` raw receivers; the seconds waited to a file."""
     return f"""waited=0
-while [ {_raw_receivers()} -le {count} ] && [ $waited -lt {AGENT_READY_TIMEOUT_S} ]; do
+while [ {_raw_receivers()} -le {count} ] && [ $waited -lt {WAIT_TIMEOUT_S} ]; do
   sleep 1; waited=$((waited + 1))
 done
 echo "$waited" > {out}/{what}_ready_s
@@ -126,7 +126,7 @@ def _wait_until_idle(pid: str, out: str) -> str:
     everything queued for it); the seconds waited to a file."""
     ticks = f"$(awk '{{print $14 + $15}}' /proc/{pid}/stat)"
     return f"""waited=0; idle=0; last={ticks}
-while [ $idle -lt {AGENT_IDLE_S} ] && [ $waited -lt {AGENT_READY_TIMEOUT_S} ]; do
+while [ $idle -lt {AGENT_IDLE_S} ] && [ $waited -lt {WAIT_TIMEOUT_S} ]; do
   sleep 1; waited=$((waited + 1)); now={ticks}
   if [ $((now - last)) -lt {AGENT_IDLE_TICKS_PER_S} ]; then idle=$((idle + 1)); else idle=0; fi
   last=$now
@@ -179,7 +179,7 @@ nice -n {AGENT_NICENESS} {python} -m fume_agent.cli {shlex.join(agent)} > {o}/ag
 agent=$!
 {_wait_for_receivers("$((before + 1))", "agent", o)}
 waited=0
-until grep -q listening {o}/peer.log || [ $waited -ge {AGENT_READY_TIMEOUT_S} ]; do
+until grep -q listening {o}/peer.log || [ $waited -ge {WAIT_TIMEOUT_S} ]; do
   sleep 1; waited=$((waited + 1))
 done
 {python} -m emulator.cli {shlex.join(emulator)} > {o}/emulator.log 2>&1
