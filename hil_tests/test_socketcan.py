@@ -139,9 +139,16 @@ def test_agent_on_socketcan_meets_accuracy_floors(vcan_run: VcanRun) -> None:
 
 
 def test_kernel_j1939_stack_received_what_the_emulator_sent(vcan_run: VcanRun) -> None:
-    sent = messages_on_the_wire(vcan_run.wire())
+    wire = vcan_run.wire()
+    sent = messages_on_the_wire(wire)
     received = as_messages(vcan_run.kernel_messages())
-    print(f"sent {len(sent)} J1939 messages, the kernel delivered {len(received)}")
+    transport = sum(split_id(frame.arbitration_id).pgn in (PGN_TP_CM, PGN_TP_DT) for frame in wire)
+    long_ones = Counter(pgn for pgn, _, data in received if len(data) > 8)
+    print(
+        f"{len(wire)} frames on vcan0 ({transport} of them transport protocol) carried {len(sent)} J1939 "
+        f"messages; the kernel's stack delivered {len(received)}, reassembled: "
+        + ", ".join(f"PGN {pgn:#06x} x{count}" for pgn, count in sorted(long_ones.items()))
+    )
     assert Counter(received) == Counter(sent)
 
     ec1 = [data for pgn, source, data in received if (pgn, source) == (PGN_EC1, ENGINE)]

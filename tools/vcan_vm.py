@@ -259,7 +259,8 @@ def main(argv: list[str] | None = None) -> int:
         missing = missing_host_tools()
         if missing:
             raise InputError("vm", f"missing {', '.join(missing)}")
-        return run_in_vm(shlex.join(command), args.rwdir, kit, args.memory, args.timeout)
+        rwdirs = [path.resolve() for path in args.rwdir]
+        return run_in_vm(shlex.join(command), rwdirs, kit, args.memory, args.timeout)
     except InputError as err:
         print(f"vcan_vm: error: {err}", file=sys.stderr)
         return 2
