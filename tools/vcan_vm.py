@@ -19,6 +19,7 @@ import argparse
 import os
 import shlex
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -218,16 +219,21 @@ def run_in_vm(
         path = os.pathsep.join([str(Path(vng[0]).parent), os.environ.get("PATH", "")])
         output = log.open("w") if log is not None else None
         try:
-            subprocess.run(
+            # Its own session, so that a time-out stops QEMU too and not only the vng in front of it.
+            vm = subprocess.Popen(
                 vng,
                 stdin=subprocess.DEVNULL,
                 stdout=output,
                 stderr=subprocess.STDOUT,
-                timeout=timeout_s,
                 env=dict(os.environ, PATH=path),
+                start_new_session=True,
             )
-        except subprocess.TimeoutExpired:
-            return 124
+            try:
+                vm.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                os.killpg(vm.pid, signal.SIGKILL)
+                vm.wait()
+                return 124
         finally:
             if output is not None:
                 output.close()
