@@ -254,11 +254,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if not command and not args.prepare:
             raise InputError("command", "nothing to run (give it after --)")
-        if args.install and set(HOST_PACKAGES) & set(missing_host_tools()):
-            install_host_packages()
         if args.prepare and host_has_vcan():
             print(f"this kernel has {INTERFACE}: no VM needed")
             return 0
+        if args.install and set(HOST_PACKAGES) & set(missing_host_tools()):
+            install_host_packages()
         if args.direct_if_possible and not args.prepare and host_has_vcan():
             return subprocess.run(command).returncode
         kit = prepare()
