@@ -259,7 +259,7 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         if args.install and set(HOST_PACKAGES) & set(missing_host_tools()):
             install_host_packages()
-        if args.direct_if_possible and not args.prepare and host_has_vcan():
+        if args.direct_if_possible and host_has_vcan():
             return subprocess.run(command).returncode
         kit = prepare()
         if args.prepare:
