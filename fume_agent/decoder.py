@@ -1,13 +1,19 @@
 """J1939 decoding: a PGN index over the project's DBC, not-available checks, and BAM reassembly.
 
-Messages are matched on PGN alone (priority and source address ignored), unpacked raw along the
-layout cantools loaded from the DBC, and each raw value is checked against the J1939 ranges before
-scaling, so not-available and error codes become ``None``. Malformed traffic is counted by reason,
-never raised.
+Messages are matched on PGN (priority ignored), unpacked raw along the layout cantools loaded from
+the DBC, and each raw value is checked against the J1939 ranges before scaling, so not-available and
+error codes become ``None``. Malformed traffic is counted by reason, never raised.
+
+Source guard (on by default): a broadcast group the DBC knows has one sender, the first source
+address heard sending it; the same group from any other address is a spoof, counted as
+``spoofed_<group>_from_0x<sa>`` and not decoded. An address claimed by two different NAMEs is
+contested: from then on nothing from it is decoded (``contested_0x<sa>``), since a listener cannot
+tell the two nodes' frames apart. Identifiers with the reserved EDP bit set are not J1939.
 """
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass
@@ -17,7 +23,15 @@ import can
 import cantools
 
 from bus_profiles import load_database
-from fume_hil.j1939.ids import PGN_ADDRESS_CLAIMED, PGN_REQUEST, PGN_TP_CM, PGN_TP_DT, split_id
+from fume_hil.j1939.ids import (
+    NULL_ADDRESS,
+    PDU2_MIN_PF,
+    PGN_ADDRESS_CLAIMED,
+    PGN_REQUEST,
+    PGN_TP_CM,
+    PGN_TP_DT,
+    split_id,
+)
 from fume_hil.j1939.raw import valid_max
 from fume_hil.j1939.transport import BamReceiver
 
@@ -41,11 +55,14 @@ class _Layout:
     # name, start bit, mask, scale, offset, largest valid raw value
     signals: tuple[tuple[str, int, int, float, float, int], ...]
     wanted: bool
+    broadcast: bool  # PDU2: a status group with one sender (PDU1 commands may come from several)
 
 
 # What an arbitration id means, worked out once (a bus carries a few hundred distinct ids): layout (None
-# for transport, network management or a group the DBC does not know), PGN, source, destination.
-_Route = tuple[_Layout | None, int, int, int]
+# for transport, network management, a group the DBC does not know or a refused frame), PGN, source,
+# destination, and the counter a refused frame goes to (None when it is not refused).
+_Route = tuple[_Layout | None, int, int, int, str | None]
+EDP_BIT = 1 << 25  # extended data page: reserved in J1939 (set, the identifier is ISO 15765-3's)
 
 
 # Decoded's generated __new__ is a Python wrapper around tuple.__new__: the same tuple, made for less
@@ -53,6 +70,18 @@ _Route = tuple[_Layout | None, int, int, int]
 _make_decoded = tuple.__new__
 _MAX_ROUTES = 4096  # random identifiers (a fuzzed or foreign bus) must not grow the cache without bound
 _GOOD = frozenset({"frames", "decoded", "network_management", "tp_bam_complete", "not_wanted", "unknown_pgn"})
+_SUSPICIOUS = ("spoofed_", "contested_")
+
+
+_finite = math.isfinite
+
+
+def _rejection(frame: can.Message) -> str:
+    if frame.is_error_frame:
+        return "error_frames"
+    if frame.is_remote_frame or not frame.is_extended_id:
+        return "not_j1939"
+    return "timestamp_not_finite"  # it would sort nowhere in a history
 
 
 class J1939Decoder:
@@ -64,7 +93,9 @@ class J1939Decoder:
         self,
         database: cantools.database.Database | None = None,
         wanted: Collection[str] | Mapping[str, Collection[str]] | None = None,
+        guard_sources: bool = True,
     ) -> None:
+        """``guard_sources=False``: decode every group from every source (a dashboard showing a bus)."""
         database = database or load_database()
         self._index: dict[int, _Layout] = {}
         for message in database.messages:
@@ -87,12 +118,20 @@ class J1939Decoder:
                 if not isinstance(wanted, Mapping) or signal.name in wanted.get(message.name, ())
             )
             self._index[pgn] = _Layout(
-                message.name, message.length, signals, wanted is None or message.name in wanted
+                message.name,
+                message.length,
+                signals,
+                wanted is None or message.name in wanted,
+                ((pgn >> 8) & 0xFF) >= PDU2_MIN_PF,
             )
         self.bam = BamReceiver()
         # --- hook: groups outside the DBC (DM1) go, as payload bytes, to whoever parses them itself.
         self.raw_handlers: dict[int, Callable[[int, float, bytes], None]] = {}
         self._routes: dict[int, _Route] = {}
+        self.guard_sources = guard_sources
+        self.owners: dict[int, int] = {}  # broadcast PGN -> the source address that sends it
+        self.claims: dict[int, int] = {}  # source address -> the NAME that claimed it
+        self.contested: set[int] = set()  # addresses claimed by two NAMEs
         # The per-frame outcomes are plain ints (a Counter update costs more than the rest of a
         # frame's routing); the rare ones go to the Counter. ``counters`` merges them.
         self._frames = 0
@@ -116,31 +155,83 @@ class J1939Decoder:
     def feed(self, frame: can.Message) -> Decoded | None:
         """Decode one frame; returns ``None`` for frames that carry no application data (or are bad)."""
         self._frames += 1
-        if frame.is_error_frame or frame.is_remote_frame or not frame.is_extended_id:
-            self._other["error_frames" if frame.is_error_frame else "not_j1939"] += 1
+        if (
+            frame.is_error_frame
+            or frame.is_remote_frame
+            or not frame.is_extended_id
+            or not _finite(frame.timestamp)
+        ):
+            self._other[_rejection(frame)] += 1
             return None
         route = self._routes.get(frame.arbitration_id) or self._route(frame.arbitration_id)
-        layout, pgn, source, destination = route
+        layout, pgn, source, destination, refused = route
         data = frame.data
         if layout is not None and layout.wanted and len(data) == layout.length:
             return self._unpack(layout, pgn, source, frame.timestamp, data)
         if layout is not None:
             return self._decode(pgn, source, frame.timestamp, data)  # counts why it is not unpacked
+        if refused is not None:
+            self._other[refused] += 1
+            return None
         if pgn == PGN_TP_CM:
+            self.bam.expire(frame.timestamp)  # abandoned sessions go when transport traffic comes
             self.bam.on_cm(source, destination, bytes(data), frame.timestamp)
             return None
         if pgn == PGN_TP_DT:
             done = self.bam.on_dt(source, bytes(data), frame.timestamp)
-            return None if done is None else self._decode(done.pgn, done.source, done.timestamp, done.data)
+            if done is None:
+                return None
+            if self._spoofed(done.pgn, done.source):
+                return None
+            return self._decode(done.pgn, done.source, done.timestamp, done.data)
+        if pgn == PGN_ADDRESS_CLAIMED:
+            self._on_claim(source, data)
+            return None
         return self._decode(pgn, source, frame.timestamp, data)  # outside the DBC: a raw handler, or counted
 
     def _route(self, arbitration_id: int) -> _Route:
         fid = split_id(arbitration_id)
         transport = fid.pgn in (PGN_TP_CM, PGN_TP_DT)
-        route = (None if transport else self._index.get(fid.pgn), fid.pgn, fid.source, fid.destination)
+        layout = None if transport else self._index.get(fid.pgn)
+        refused = None
+        if arbitration_id & EDP_BIT:
+            layout, refused = None, "reserved_edp_bit"
+        elif fid.source in self.contested:
+            layout, refused = None, f"contested_0x{fid.source:02x}"
+        elif layout is not None and self.guard_sources and layout.broadcast:
+            owner = self.owners.setdefault(fid.pgn, fid.source)
+            if owner != fid.source:
+                layout, refused = None, f"spoofed_{layout.name}_from_0x{fid.source:02x}"
+        route = (layout, fid.pgn, fid.source, fid.destination, refused)
         if len(self._routes) < _MAX_ROUTES:
             self._routes[arbitration_id] = route
         return route
+
+    def _spoofed(self, pgn: int, source: int) -> bool:
+        """For a group reassembled from transport: whether it came from another than its sender."""
+        layout = self._index.get(pgn)
+        if layout is None or not self.guard_sources or not layout.broadcast:
+            return False
+        if self.owners.setdefault(pgn, source) == source:
+            return False
+        self._other[f"spoofed_{layout.name}_from_0x{source:02x}"] += 1
+        return True
+
+    def _on_claim(self, source: int, data: bytes | bytearray) -> None:
+        """A second NAME at a claimed address: a node that does not yield, or one that pretends."""
+        if len(data) != 8:
+            self._other["bad_length_address_claim"] += 1
+            return
+        self._other["network_management"] += 1
+        if source >= NULL_ADDRESS or not self.guard_sources:
+            return  # a Cannot Claim names no address
+        name = int.from_bytes(data, "little")
+        if self.claims.setdefault(source, name) == name or source in self.contested:
+            return
+        self.contested.add(source)
+        self._other[f"contested_0x{source:02x}"] += 1
+        # Routes already worked out for this address would still let its frames through.
+        self._routes = {i: r for i, r in self._routes.items() if r[2] != source}
 
     def _decode(self, pgn: int, source: int, timestamp: float, data: bytes | bytearray) -> Decoded | None:
         layout = self._index.get(pgn)
@@ -175,8 +266,16 @@ class J1939Decoder:
         return _make_decoded(Decoded, (layout.name, pgn, source, timestamp, values))
 
     def malformed(self) -> int:
-        counts = self.report()
-        return sum(count for reason, count in counts.items() if reason not in _GOOD)
+        """Frames that break the rules (suspicious ones apart)."""
+        return sum(
+            count
+            for reason, count in self.report().items()
+            if reason not in _GOOD and not reason.startswith(_SUSPICIOUS)
+        )
+
+    def suspicious(self) -> int:
+        """Frames refused by the source guard: spoofed groups and frames from contested addresses."""
+        return sum(count for reason, count in self.report().items() if reason.startswith(_SUSPICIOUS))
 
     def report(self) -> dict[str, int]:
         counts = dict(self.counters)

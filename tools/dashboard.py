@@ -200,7 +200,7 @@ def run(args: argparse.Namespace) -> int:
     if args.truth is not None and not args.truth.is_file():
         raise InputError(str(args.truth), "no such truth file")
     database = load_database()
-    decoder = J1939Decoder(database)  # every group, every signal
+    decoder = J1939Decoder(database, guard_sources=False)  # every group, every signal, every sender
     groups = sorted(message.name for message in database.messages)
     rerun = RerunLog.from_args(
         args, "fume_dashboard", recording_id=f"dashboard-{log.stem}", blueprint=dashboard_blueprint(groups)

@@ -125,7 +125,8 @@ class AgentRun:
         latest = self.sink.latest
         lines = [
             f"frames {counts.get('frames', 0)}, decoded {counts.get('decoded', 0)}, "
-            f"malformed {self.decoder.malformed()}, samples {self.pipeline.samples} "
+            f"malformed {self.decoder.malformed()}, suspicious {self.decoder.suspicious()} "
+            f"(spoofed groups, contested addresses), samples {self.pipeline.samples} "
             f"(accepted for mass {self.pipeline.accepted})",
             "counters: " + ", ".join(f"{k}={v}" for k, v in counts.items()),
         ]

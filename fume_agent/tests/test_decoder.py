@@ -7,13 +7,20 @@ def _frame(arbitration_id, data, extended=True, **kwargs):
     return can.Message(arbitration_id=arbitration_id, data=data, is_extended_id=extended, **kwargs)
 
 
-def test_pgn_index_ignores_priority_and_source_address():
+def test_pgn_index_ignores_priority():
     decoder = J1939Decoder()
     data = bytes([0xFF, 0x00, 0x32, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF])  # CCVS1: 50 km/h, rest n/a
-    for arbitration_id in (0x18FEF100, 0x0CFEF117, 0x18FEF1EE):
+    for arbitration_id in (0x18FEF1EE, 0x0CFEF1EE, 0x1CFEF1EE):
         decoded = decoder.feed(_frame(arbitration_id, data))
         assert decoded.name == "CCVS1" and decoded.values["WheelBasedVehicleSpeed"] == 50.0
     assert decoded.source == 0xEE
+
+
+def test_without_the_source_guard_every_source_is_decoded():
+    decoder = J1939Decoder(guard_sources=False)
+    data = bytes([0xFF, 0x00, 0x32, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF])
+    sources = [decoder.feed(_frame(0x18FEF100 | sa, data)).source for sa in (0x00, 0x17, 0xEE)]
+    assert sources == [0x00, 0x17, 0xEE] and decoder.suspicious() == 0
 
 
 def test_not_available_and_error_codes_become_none():

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from enum import Enum, IntEnum
 from typing import NamedTuple
 
-from fume_hil.j1939.ids import GLOBAL_ADDRESS, PGN_TP_CM, PGN_TP_DT, frame_id, split_id
+from fume_hil.j1939.ids import GLOBAL_ADDRESS, NULL_ADDRESS, PGN_TP_CM, PGN_TP_DT, frame_id, split_id
 
 CM_RTS = 0x10
 CM_CTS = 0x11
@@ -77,6 +77,11 @@ class Reassembled:
     destination: int = GLOBAL_ADDRESS  # our address for RTS/CTS; BAM is always global
 
 
+# J1939-21 allows one BAM per source address, and only 0..253 may send one, so at most this many
+# are ever open at once, each holding at most 255 packets of 7 bytes (MAX_SIZE): about 0.5 MB in all.
+MAX_BAM_SESSIONS = NULL_ADDRESS
+
+
 class BamReceiver:
     """Reassembles broadcast transport sessions, one per source address (J1939-21 allows one)."""
 
@@ -84,9 +89,22 @@ class BamReceiver:
         self._sessions: dict[int, _Session] = {}
         self.counters: Counter[str] = Counter()
 
+    @property
+    def open_sessions(self) -> int:
+        return len(self._sessions)
+
     def on_cm(self, source: int, destination: int, data: bytes, timestamp: float) -> None:
         if len(data) != 8:
             self.counters["tp_cm_bad_length"] += 1
+            return
+        if source >= NULL_ADDRESS:
+            self.counters["tp_cm_bad_source"] += 1  # the null and global addresses send no data
+            return
+        session = self._sessions.get(source)
+        if data[0] == CM_ABORT and destination == GLOBAL_ADDRESS and session and session.pgn == cm_pgn(data):
+            # BAM has no abort, but a sender that gives up on its broadcast this way is taken at its word.
+            del self._sessions[source]
+            self.counters["tp_bam_aborted"] += 1
             return
         if data[0] != CM_BAM or destination != GLOBAL_ADDRESS:
             # RTS/CTS sessions addressed to other nodes: a listen-only agent only watches BAM.
