@@ -69,7 +69,18 @@ EDP_BIT = 1 << 25  # extended data page: reserved in J1939 (set, the identifier 
 # (one per decoded frame).
 _make_decoded = tuple.__new__
 _MAX_ROUTES = 4096  # random identifiers (a fuzzed or foreign bus) must not grow the cache without bound
-_GOOD = frozenset({"frames", "decoded", "network_management", "tp_bam_complete", "not_wanted", "unknown_pgn"})
+_GOOD = frozenset(
+    {
+        "frames",
+        "decoded",
+        "network_management",
+        "tp_bam_complete",
+        "not_wanted",
+        "unknown_pgn",
+        "transport",
+        "raw_handled",
+    }
+)
 _SUSPICIOUS = ("spoofed_", "contested_")
 
 
@@ -174,10 +185,12 @@ class J1939Decoder:
             self._other[refused] += 1
             return None
         if pgn == PGN_TP_CM:
+            self._other["transport"] += 1
             self.bam.expire(frame.timestamp)  # abandoned sessions go when transport traffic comes
             self.bam.on_cm(source, destination, bytes(data), frame.timestamp)
             return None
         if pgn == PGN_TP_DT:
+            self._other["transport"] += 1
             done = self.bam.on_dt(source, bytes(data), frame.timestamp)
             if done is None:
                 return None
@@ -239,6 +252,7 @@ class J1939Decoder:
             # --- hook: raw_handlers (see __init__)
             raw = self.raw_handlers.get(pgn)
             if raw is not None:
+                self._other["raw_handled"] += 1
                 raw(source, timestamp, bytes(data))
                 return None
             # --- end of hook
@@ -264,6 +278,15 @@ class J1939Decoder:
             values[name] = raw * scale + offset if raw <= largest else None
         self._decoded += 1
         return _make_decoded(Decoded, (layout.name, pgn, source, timestamp, values))
+
+    def unaccounted(self) -> int:
+        """Frames (and reassembled messages) without exactly one outcome among ``counters``: always 0.
+
+        Every frame ends in one outcome (decoded, not wanted, transport, a reason it was refused...),
+        and so does every message reassembled from transport frames."""
+        counts = self.counters
+        outcomes = sum(count for reason, count in counts.items() if reason != "frames")
+        return counts["frames"] + self.bam.counters["tp_bam_complete"] - outcomes
 
     def malformed(self) -> int:
         """Frames that break the rules (suspicious ones apart)."""
