@@ -235,11 +235,10 @@ class J1939Decoder:
         if len(data) != 8:
             self._other["bad_length_address_claim"] += 1
             return
-        self._other["network_management"] += 1
-        if source >= NULL_ADDRESS or not self.guard_sources:
-            return  # a Cannot Claim names no address
         name = int.from_bytes(data, "little")
-        if self.claims.setdefault(source, name) == name or source in self.contested:
+        # A Cannot Claim (from the null address) names no address.
+        if source >= NULL_ADDRESS or not self.guard_sources or self.claims.setdefault(source, name) == name:
+            self._other["network_management"] += 1
             return
         self.contested.add(source)
         self._other[f"contested_0x{source:02x}"] += 1

@@ -124,6 +124,8 @@ class Pipeline:
         self.reference_torque_nm: float | None = None
         self.engine_inertia_kgm2 = 0.0
         self._speed_t: list[float] = []
+        self._newest_speed_t = -math.inf
+        self.speed_out_of_order = 0
         self._speed_v: list[float] = []
         self._tvr = tvr_window_init()
         self._grade_input: list[tuple[float, float, bool]] = []  # (t, value, is_speed), in arrival order
@@ -189,8 +191,11 @@ class Pipeline:
         speed = v["WheelBasedVehicleSpeed"]
         if speed is None:
             return
-        if self._speed_t and t <= self._speed_t[-1]:
+        if t <= self._newest_speed_t:
+            # A repeat, or older than a sample already differentiated (the TVR window only moves on).
+            self.speed_out_of_order += 1
             return
+        self._newest_speed_t = t
         self._speed_t.append(t)
         self._speed_v.append(speed / 3.6)
         self._grade_input.append((t, speed / 3.6, True))

@@ -195,7 +195,8 @@ def test_an_address_claimed_by_a_second_name_is_contested_and_nothing_from_it_is
     assert decoder.feed(_frame(0x0CF00400, bytes(8), 3.0)) is None
     report = decoder.report()
     assert decoder.contested == {0x00}
-    assert report["contested_0x00"] == 3 and report["network_management"] == 3
+    assert report["contested_0x00"] == 3 and report["network_management"] == 2
+    assert decoder.unaccounted() == 0
     assert decoder.suspicious() == 3
 
 
@@ -204,3 +205,13 @@ def test_a_malformed_address_claim_is_counted(data):
     decoder = J1939Decoder()
     decoder.feed(_frame(frame_id(0xEE00, 0x00, 6), data))
     assert decoder.report()["bad_length_address_claim"] == 1 and decoder.malformed() == 1
+
+
+def test_a_speed_older_than_one_already_differentiated_is_dropped():
+    decoder = J1939Decoder(wanted=WANTED_GROUPS)
+    pipeline = Pipeline(lambda estimate: None)
+    times = [k * 0.1 for k in range(45)] + [1.0, 4.4, 4.5]  # after two batches of 20: back, repeat, on
+    for t in times:
+        pipeline.on_group(decoder.feed(_frame(0x18FEF100, CCVS1_50_KMH, t)))
+    pipeline.finish()  # raised before: TVR's window only moves forward
+    assert pipeline.speed_out_of_order == 2
