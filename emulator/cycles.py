@@ -25,6 +25,7 @@ FORMATS = {
 }
 TACTICAL_PREFIX = "tactical:"
 MAX_GRADE = 0.6  # 31°: steeper than any road a wheeled truck drives
+MAX_SPEED_MPS = 50.0  # 180 km/h: a speed column in km/h or mph read as m/s lands beyond it
 
 
 @dataclass(frozen=True)
@@ -168,6 +169,11 @@ def parse_cycle(text: str, source: str, name: str) -> DriveCycle:
         t, v, g = values
         if v < 0:
             raise InputError(f"{source}:{line_number}", f"{speed_column} {v} is negative")
+        if v > MAX_SPEED_MPS:
+            raise InputError(
+                f"{source}:{line_number}",
+                f"{speed_column} {v} is beyond {MAX_SPEED_MPS:g} m/s (a heavy truck's governed speed is ~30)",
+            )
         if abs(g) > MAX_GRADE:
             raise InputError(
                 f"{source}:{line_number}", f"{grade_column} {g} is beyond ±{MAX_GRADE} (rise over run)"

@@ -10,6 +10,7 @@ from typing import Any
 
 import can
 
+from fume_hil.atomic import commit, discard, partial_path
 from fume_hil.can_bits import extended_frame_bits
 from fume_hil.streams import StreamPublisher
 from fume_hil.viz import RerunLog
@@ -17,19 +18,27 @@ from fume_hil.viz import RerunLog
 LOG_SUFFIXES = (".blf", ".asc", ".log", ".csv", ".mf4")
 
 
+def _message(timestamp: float, arbitration_id: int, data: bytes) -> can.Message:
+    return can.Message(timestamp=timestamp, arbitration_id=arbitration_id, data=data, is_extended_id=True)
+
+
 class LogWriter:
-    """A python-can writer chosen by suffix, as ``can.Logger`` does, in this process."""
+    """A python-can writer chosen by suffix, as ``can.Logger`` does, in this process; the log is written
+    under a temporary name and put in place by ``stop`` (removed when the run did not complete)."""
 
     def __init__(self, path: Path) -> None:
-        self._logger = can.Logger(str(path))
+        self._path = path
+        self._logger = can.Logger(str(partial_path(path)))
 
     def write(self, timestamp: float, arbitration_id: int, data: bytes) -> None:
-        self._logger.on_message_received(
-            can.Message(timestamp=timestamp, arbitration_id=arbitration_id, data=data, is_extended_id=True)
-        )
+        self._logger.on_message_received(_message(timestamp, arbitration_id, data))
 
-    def stop(self) -> None:
+    def stop(self, complete: bool = True) -> None:
         self._logger.stop()
+        if complete:
+            commit(partial_path(self._path), self._path)
+        else:
+            discard(partial_path(self._path))
 
 
 class BackgroundLogWriter:
@@ -37,15 +46,17 @@ class BackgroundLogWriter:
 
     In an as-fast-as-possible run, building and writing log records is a third of the work while
     the machine's second core idles. If the emulator dies, the writer sees the pipe close and
-    finishes the file with what it was sent.
+    finishes the file with what it was sent, left under its temporary name (the run never completed).
     """
 
     BATCH = 4096
 
     def __init__(self, path: Path) -> None:
         context = multiprocessing.get_context("spawn")  # no fork of a process that runs zenoh and an FMU
+        self._path = path
         self._receiver, self._sender = context.Pipe(duplex=False)
-        self._process = context.Process(target=_write_batches, args=(str(path), self._receiver), daemon=True)
+        partial = str(partial_path(path))
+        self._process = context.Process(target=_write_batches, args=(partial, self._receiver), daemon=True)
         self._process.start()
         self._batch: list[tuple[float, int, bytes]] = []
 
@@ -55,7 +66,7 @@ class BackgroundLogWriter:
             self._sender.send(self._batch)
             self._batch = []
 
-    def stop(self) -> None:
+    def stop(self, complete: bool = True) -> None:
         if self._batch:
             self._sender.send(self._batch)
             self._batch = []
@@ -63,11 +74,16 @@ class BackgroundLogWriter:
         self._sender.close()
         self._process.join()
         if self._process.exitcode != 0:
+            discard(partial_path(self._path))
             raise RuntimeError(f"the bus log writer failed (exit status {self._process.exitcode})")
+        if complete:
+            commit(partial_path(self._path), self._path)
+        else:
+            discard(partial_path(self._path))
 
 
 def _write_batches(path: str, batches: multiprocessing.connection.Connection) -> None:
-    writer = LogWriter(Path(path))
+    writer = can.Logger(path)  # the temporary name: the parent renames it once the writer is done
     try:
         while True:
             try:
@@ -77,7 +93,7 @@ def _write_batches(path: str, batches: multiprocessing.connection.Connection) ->
             if batch is None:
                 break
             for timestamp, arbitration_id, data in batch:
-                writer.write(timestamp, arbitration_id, data)
+                writer.on_message_received(_message(timestamp, arbitration_id, data))
     finally:
         writer.stop()
 
@@ -115,11 +131,11 @@ class FrameSink:
         self.frames += 1
         self.bits += extended_frame_bits(arbitration_id, data)
 
-    def close(self) -> None:
-        if self.log is not None:
-            self.log.stop()
+    def close(self, complete: bool = True) -> None:
         if self.bus is not None:
             self.bus.shutdown()
+        if self.log is not None:
+            self.log.stop(complete)
 
 
 class TruthSink:
@@ -145,6 +161,6 @@ class TruthSink:
         sample = self.publisher.publish(name, value, t_sim, **(extra or {}))
         self.rerun.scalar(f"truth/{name}", sample.t_wall if self.wall_clock else t_sim, value)
 
-    def close(self) -> None:
-        self.publisher.close()
-        self.rerun.close()
+    def close(self, complete: bool = True) -> None:
+        self.publisher.close(complete)
+        self.rerun.close(complete)

@@ -42,6 +42,8 @@ def recorded_frames(path: Path) -> Iterator[can.Message]:
         raise InputError(str(path), f"unsupported bus log suffix (readable: {', '.join(READABLE_SUFFIXES)})")
     if not path.is_file():
         raise InputError(str(path), "no such recording")
+    if path.stat().st_size == 0:
+        raise InputError(str(path), "empty file")
     if path.suffix.lower() == ".blf":
         try:
             file = path.open("rb")
@@ -109,9 +111,11 @@ def _blf_header(file: BinaryIO) -> float:
     """Reads the file header, leaving ``file`` at the first object; returns the start time the ticks
     count from (s since the epoch, UTC)."""
     head = file.read(_START_TIME_AT + _SYSTEMTIME.size)
-    signature, size = _FILE_HEADER.unpack_from(head)
-    if signature != b"LOGG":
+    if not head.startswith(b"LOGG"):
         raise ValueError("not a BLF file")
+    if len(head) < _START_TIME_AT + _SYSTEMTIME.size:
+        raise ValueError("the file header is cut short")
+    _, size = _FILE_HEADER.unpack_from(head)
     file.seek(size)
     year, month, _, day, hour, minute, second, millisecond = _SYSTEMTIME.unpack_from(head, _START_TIME_AT)
     try:

@@ -31,8 +31,8 @@ class EstimateSink:
             self.rerun.scalar(f"{entity}/ci95/high", estimate.t_ref, estimate.ci95[1])
         self.latest[estimate.name] = estimate
 
-    def close(self) -> None:
-        self.publisher.close()
+    def close(self, complete: bool = True) -> None:
+        self.publisher.close(complete)
         self.rerun.flush()
 
 
@@ -68,8 +68,8 @@ class AdviceSink:
             savings_l={kind: round(litres, 4) for kind, litres in trip.savings_l.items()},
         )
 
-    def close(self) -> None:
-        self.publisher.close()
+    def close(self, complete: bool = True) -> None:
+        self.publisher.close(complete)
 
 
 class HealthSink:
@@ -83,5 +83,5 @@ class HealthSink:
         self.publisher.publish(name, value, t_sim, **extra)
         self.rerun.scalar(f"health/{name}", extra.get("t_ref", t_sim), value)
 
-    def close(self) -> None:
-        self.publisher.close()
+    def close(self, complete: bool = True) -> None:
+        self.publisher.close(complete)

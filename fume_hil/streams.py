@@ -15,16 +15,21 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import threading
 import time
 from collections import defaultdict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any
+
+from fume_hil.atomic import AtomicTextFile
+from fume_hil.errors import InputError
 
 KINDS = ("truth", "estimate", "health", "advice")
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+ENDPOINT = re.compile(r"[a-z][a-z0-9-]*/\S+")  # <protocol>/<address>, e.g. tcp/127.0.0.1:7447
 
 
 @dataclass(frozen=True)
@@ -71,25 +76,6 @@ def key_for(vehicle_id: str, kind: str, name: str) -> str:
     return f"fume/{vehicle_id}/{kind}/{name}"
 
 
-class AtomicTextFile:
-    """A text file written under a temporary name and renamed into place on close, so a reader never
-    sees it half-written."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        self._partial = path.with_name(path.name + ".part")
-        self._file: TextIO = self._partial.open("w", encoding="utf-8")
-
-    def write_line(self, line: str) -> None:
-        self._file.write(line + "\n")
-
-    def close(self) -> None:
-        if self._file.closed:
-            return
-        self._file.close()
-        self._partial.replace(self.path)
-
-
 # --- zenoh ---------------------------------------------------------------------------------------
 
 
@@ -125,7 +111,14 @@ def open_session_from_args(args: argparse.Namespace) -> Any | None:
     import zenoh
 
     connect = args.zenoh_connect if args.zenoh_connect is not None else [DEFAULT_ENDPOINT]
-    return zenoh.open(zenoh_config(args.zenoh_listen, connect))
+    for option, endpoints in (("--zenoh-connect", connect), ("--zenoh-listen", args.zenoh_listen)):
+        for endpoint in endpoints:
+            if not ENDPOINT.fullmatch(endpoint):
+                raise InputError(option, f"{endpoint!r} is not a zenoh endpoint (<protocol>/<address>)")
+    try:
+        return zenoh.open(zenoh_config(args.zenoh_listen, connect))
+    except zenoh.ZError as err:
+        raise InputError("zenoh", f"cannot open a session ({str(err).splitlines()[0]})") from None
 
 
 class StreamPublisher:
@@ -164,12 +157,16 @@ class StreamPublisher:
             self._file.write_line(line)
         return sample
 
-    def close(self) -> None:
+    def close(self, complete: bool = True) -> None:
+        """``complete=False``: the run failed, so the file is removed rather than put in place."""
         for publisher in self._publishers.values():
             publisher.undeclare()
         self._publishers.clear()
         if self._file is not None:
-            self._file.close()
+            if complete:
+                self._file.close()
+            else:
+                self._file.discard()
 
 
 class StreamCollector:

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fume_hil.atomic import commit, discard, partial_path
+
 TIMELINE = "time"
 FLUSH_EVERY = 512
 FLUSH_AFTER_S = 0.5  # of wall time: a live viewer lags no more than this
@@ -50,6 +52,7 @@ class RerunLog:
         self._times: defaultdict[str, list[float]] = defaultdict(list)
         self._values: defaultdict[str, list[float]] = defaultdict(list)
         self._since: dict[str, float] = {}  # when each entity's buffer got its first sample
+        self._save_to: Path | None = None
         self.viewer_url: str | None = None
 
     @classmethod
@@ -70,7 +73,8 @@ class RerunLog:
         recording = rr.RecordingStream(application_id, recording_id=recording_id)
         log = cls(recording)
         if args.rerun_save:
-            recording.save(str(args.rerun_save))
+            log._save_to = args.rerun_save
+            recording.save(str(partial_path(args.rerun_save)))  # renamed into place by close()
         elif args.rerun_connect is not None:
             recording.connect_grpc(args.rerun_connect or None)
         else:
@@ -133,13 +137,20 @@ class RerunLog:
         for entity in list(self._times):
             self._flush_entity(entity)
 
-    def close(self) -> None:
+    def close(self, complete: bool = True) -> None:
+        """``complete=False``: the run failed, so a saved file is removed rather than put in place."""
         if self._recording is None:
             return
         self.flush()
         self._recording.flush()
         self._recording.disconnect()
         self._recording = None
+        if self._save_to is not None:
+            partial = partial_path(self._save_to)
+            if complete:
+                commit(partial, self._save_to)
+            else:
+                discard(partial)
 
 
 def _time_column(stamps: np.ndarray) -> object:

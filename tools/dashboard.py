@@ -229,6 +229,7 @@ def run(args: argparse.Namespace) -> int:
                         rerun.scalar(f"bus/{decoded.name}/{name}", decoded.timestamp, value)
             yield frame
 
+    complete = False  # a log found damaged half-way leaves no .rrd behind
     try:
         drawing = draw(_paced(frames, args.speed, stop))
         if agent is not None:
@@ -241,6 +242,7 @@ def run(args: argparse.Namespace) -> int:
             agent.close()
             agent = None
         rerun.flush()
+        complete = True
         if not args.quiet:
             print(_describe(log, decoder, truth, truth_samples), file=sys.stderr, flush=True)
         if args.rerun_serve and not stop.is_set():
@@ -249,8 +251,8 @@ def run(args: argparse.Namespace) -> int:
             stop.wait()
     finally:
         if agent is not None:
-            agent.close()
-        rerun.close()
+            agent.close(complete=False)
+        rerun.close(complete)
     return 0
 
 

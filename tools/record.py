@@ -25,6 +25,7 @@ from typing import Any
 
 import can
 
+from fume_hil.atomic import partial_path
 from fume_hil.errors import InputError
 from fume_hil.streams import AtomicTextFile, Sample, add_zenoh_arguments, open_session_from_args
 
@@ -164,7 +165,7 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGINT, request_stop)
     args.out.mkdir(parents=True, exist_ok=True)
     log_path = args.out / f"bus.{args.format}"
-    partial = args.out / f"bus.part.{args.format}"  # python-can picks the writer by the last suffix
+    partial = partial_path(log_path)
     streams = _Streams(args.out)
     session = subscriber = None
     frames = 0

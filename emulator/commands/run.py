@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from fume_hil import atomic
 from fume_hil.errors import InputError
 from fume_hil.streams import StreamPublisher, add_zenoh_arguments, open_session_from_args
 from fume_hil.viz import RerunLog, add_rerun_arguments
@@ -132,14 +133,16 @@ def run(args: argparse.Namespace) -> int:
             f"({settings.end_s:.0f} s) → {where}" + (f", scenario {scenario.name}" if scenario else ""),
             file=sys.stderr,
         )
+    complete = False  # a run that fails half-way leaves no log, truth or recording under the final names
     try:
         with plant:
             emulation = Emulation(settings, plant)
             progress = None if args.quiet or not args.afap else _progress
             summary = emulation.run(frames, truth, realtime=not args.afap, progress=progress, advice=advice)
+        complete = True
     finally:
-        frames.close()
-        truth.close()
+        frames.close(complete)
+        truth.close(complete)
         if advice is not None:
             advice.close()
         if run_info is not None:
@@ -149,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(summary.describe(bus_profile.bitrate), file=sys.stderr)
     if args.summary_json:
-        args.summary_json.write_text(json.dumps(summary.figures(bus_profile.bitrate), indent=1))
+        atomic.write_text(args.summary_json, json.dumps(summary.figures(bus_profile.bitrate), indent=1))
     return 0
 
 

@@ -106,18 +106,21 @@ class AgentRun:
                 economy.on_group(group)
                 health.on_group(group)
 
-    def close(self) -> None:
-        self.pipeline.finish()
-        self.trip = self.economy.finish()
-        self.advice.summary(self.trip, self.economy.last_t)
-        self.advice.close()
-        self.health_sink.close()
-        self.sink.close()
+    def close(self, complete: bool = True) -> None:
+        """``complete=False`` (the input turned out bad half-way): the output files are removed, not
+        put in place, and there is no summary."""
+        if complete:
+            self.pipeline.finish()
+            self.trip = self.economy.finish()
+            self.advice.summary(self.trip, self.economy.last_t)
+        self.advice.close(complete)
+        self.health_sink.close(complete)
+        self.sink.close(complete)
         if self._own_rerun:
-            self.sink.rerun.close()
+            self.sink.rerun.close(complete)
         if self.session is not None:
             self.session.close()
-        if not self.quiet:
+        if complete and not self.quiet:
             print(self.describe(), file=sys.stderr)
 
     def describe(self) -> str:

@@ -22,10 +22,12 @@ def replay(args: argparse.Namespace) -> int:
     frames = recorded_frames(args.recording)
     agent = AgentRun(args, run_name=f"replay-{args.recording.stem}")
     started = time.perf_counter()
+    complete = False
     try:
         agent.consume(frames)
+        complete = True
     finally:
-        agent.close()
+        agent.close(complete)
     elapsed = time.perf_counter() - started
     count = agent.decoder.counters["frames"]
     if not args.quiet:

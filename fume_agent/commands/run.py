@@ -10,6 +10,7 @@ import time
 
 from fume_agent.bus_input import live_frames
 from fume_agent.commands._common import AgentRun, add_common_arguments
+from fume_hil.bus import default_spec, parse_spec
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -21,6 +22,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    parse_spec(args.bus or default_spec())  # a bad spec fails before any output is opened
     stop = threading.Event()
 
     def request_stop(signum: int, frame: object) -> None:
@@ -38,8 +40,10 @@ def run(args: argparse.Namespace) -> int:
     gc.collect()
     gc.freeze()
     gc.set_threshold(200_000, 50, 100)
+    complete = False
     try:
         agent.consume(live_frames(args.bus, stop))
+        complete = True
     finally:
-        agent.close()
+        agent.close(complete)
     return 0
