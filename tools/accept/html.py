@@ -6,6 +6,7 @@ from __future__ import annotations
 from html import escape
 from pathlib import Path
 
+from fume_hil import atomic
 from tools.accept.markdown import cell, criteria_columns, outcome, verdict_of
 from tools.accept.runner import CaseResult
 from tools.accept.suite import Suite
@@ -50,7 +51,8 @@ def write_html(path: Path, suite: Suite, results: list[CaseResult], mode: str, c
             f'<span class="{status}">{status}</span></h2>{error}<ul>{verdicts}</ul><p>{links}</p>{image}'
         )
     description = f"<p>{escape(suite.description)}</p>" if suite.description else ""
-    path.write_text(
+    atomic.write_text(
+        path,
         "<!DOCTYPE html>\n"
         f'<html lang="en"><head><meta charset="utf-8"><title>Acceptance: {escape(suite.name)}</title>'
         f"<style>{STYLE}</style></head><body>"
@@ -58,5 +60,4 @@ def write_html(path: Path, suite: Suite, results: list[CaseResult], mode: str, c
         f"<p>{passed} of {len(results)} cases passed ({escape(mode)}; "
         f"suite <code>{escape(suite.source)}</code>).</p>"
         f"<table><tr>{head}</tr>{''.join(rows)}</table>{''.join(sections)}</body></html>\n",
-        encoding="utf-8",
     )

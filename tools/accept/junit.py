@@ -6,6 +6,7 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+from fume_hil.atomic import commit, partial_path
 from tools.accept.runner import CaseResult
 from tools.accept.suite import Suite
 
@@ -41,4 +42,5 @@ def write_junit(path: Path, suite: Suite, results: list[CaseResult], cases_folde
         lines += [f"  {what}: {cases_folder}/{name}" for what, name in result.files.items()]
         ET.SubElement(testcase, "system-out").text = "\n".join(lines)
     ET.indent(root)
-    ET.ElementTree(root).write(path, encoding="utf-8", xml_declaration=True)
+    ET.ElementTree(root).write(partial_path(path), encoding="utf-8", xml_declaration=True)
+    commit(partial_path(path), path)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from fume_hil import atomic
 from tools.accept.criteria import FAIL, NOT_MEASURED, Verdict, format_value
 from tools.accept.runner import CaseResult
 from tools.accept.suite import Suite
@@ -71,4 +72,4 @@ def write_markdown(path: Path, suite: Suite, results: list[CaseResult], mode: st
     if unmeasured:
         lines += ["", "## Not measured", ""]
         lines += [f"- {r.case.label}: {v.describe()}" for r, v in unmeasured]
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    atomic.write_text(path, "\n".join(lines) + "\n")

@@ -11,6 +11,7 @@ matplotlib.use("Agg")  # files only: no display on a bench or CI machine
 
 import matplotlib.pyplot as plt
 
+from fume_hil.atomic import commit, partial_path
 from tools.accept.criteria import CaseData, Streams, faults
 
 
@@ -65,5 +66,6 @@ def plot_case(path: Path, data: CaseData, title: str) -> None:
     for axes in (mass, grade, speed):
         axes.grid(alpha=0.3)
         axes.legend(loc="upper right", fontsize="small")
-    figure.savefig(path, dpi=90)
+    figure.savefig(partial_path(path), dpi=90)
+    commit(partial_path(path), path)
     plt.close(figure)

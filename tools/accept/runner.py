@@ -23,6 +23,7 @@ from typing import TextIO
 
 import numpy as np
 
+from fume_hil import atomic
 from fume_hil.streams import AtomicTextFile, Sample, read_jsonl
 from tools.accept.criteria import FAIL, NOT_MEASURED, CaseData, Streams, Verdict, format_value, judge
 from tools.accept.suite import Case, Suite
@@ -124,7 +125,7 @@ def _afap(case: Case, stem: Path, health: bool) -> CaseData:
         text=True,
         timeout=900,
     )
-    stem.with_suffix(".agent.log").write_text(replay.stdout + replay.stderr)
+    atomic.write_text(stem.with_suffix(".agent.log"), replay.stdout + replay.stderr)
     if replay.returncode != 0:
         raise CaseError(f"agent replay exit {replay.returncode}: {_last_line(replay.stderr)}")
     return CaseData(
