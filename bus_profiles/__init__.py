@@ -18,7 +18,7 @@ from typing import Any
 
 import cantools
 
-from fume_hil.errors import InputError
+from fume_hil.errors import InputError, read_text
 
 DBC_NAME = "fume_j1939.dbc"
 
@@ -113,10 +113,7 @@ class BusProfile:
 def _read(name_or_path: str) -> tuple[str, dict[str, Any]]:
     path = Path(name_or_path)
     if path.suffix == ".toml":
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as err:
-            raise InputError(str(path), f"cannot read bus profile ({err.strerror})") from None
+        text = read_text(path, "bus profile")
         source = str(path)
     else:
         entry = resources.files(__name__).joinpath(f"{name_or_path}.toml")

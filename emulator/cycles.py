@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fume_hil.errors import InputError
+from fume_hil.errors import InputError, read_text
 
 COLUMNS = ("time_s", "speed_mps", "grade")
 # Headers we read, by the columns that play time, speed and grade: ours, then FASTSim 2's (whose files may
@@ -101,10 +101,7 @@ def load_cycle(name_or_path: str) -> DriveCycle:
         return _tactical(name_or_path)
     path = Path(name_or_path)
     if path.suffix.lower() == ".csv":
-        try:
-            text = path.read_text(encoding="utf-8-sig")
-        except OSError as err:
-            raise InputError(str(path), f"cannot read drive cycle ({err.strerror})") from None
+        text = read_text(path, "drive cycle", encoding="utf-8-sig")
         return parse_cycle(text, str(path), path.stem)
     entry = resources.files("drive_cycles").joinpath(f"{name_or_path}.csv")
     if not entry.is_file():

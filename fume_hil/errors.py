@@ -1,5 +1,7 @@
 """The one exception type that user-facing commands turn into a one-line message and exit status 2."""
 
+from pathlib import Path
+
 
 class InputError(ValueError):
     """Bad user input: a file, field, frame or option. ``str(err)`` is the whole one-line message."""
@@ -8,3 +10,13 @@ class InputError(ValueError):
         super().__init__(f"{where}: {problem}")
         self.where = where
         self.problem = problem
+
+
+def read_text(path: Path, what: str, encoding: str = "utf-8") -> str:
+    """A user's text file, or an InputError naming it when it is missing, unreadable or not text."""
+    try:
+        return path.read_text(encoding=encoding)
+    except OSError as err:
+        raise InputError(str(path), f"cannot read {what} ({err.strerror or err})") from None
+    except UnicodeDecodeError as err:
+        raise InputError(str(path), f"cannot read {what} (not UTF-8 text: byte {err.start})") from None

@@ -20,7 +20,7 @@ import tomllib
 from pathlib import Path
 
 from emulator.plant.fmu import PLANT_INPUTS, VariableMapping
-from fume_hil.errors import InputError
+from fume_hil.errors import InputError, read_text
 
 # What the emulation loop, the driver model and the virtual ECUs read from any plant. Thermal
 # states and the like are optional: an ECU sends "not available" for what the plant lacks.
@@ -35,9 +35,7 @@ REQUIRED_OUTPUTS = (
 def load_mapping(path: Path) -> tuple[Path, VariableMapping]:
     """The FMU a mapping file names and the mapping itself, checked for completeness."""
     try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as err:
-        raise InputError(str(path), f"cannot read mapping file ({err.strerror})") from None
+        doc = tomllib.loads(read_text(path, "mapping file"))
     except tomllib.TOMLDecodeError as err:
         raise InputError(str(path), f"not valid TOML ({err})") from None
     unknown = set(doc) - {"fmu", "inputs", "outputs", "parameters"}

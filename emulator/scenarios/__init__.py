@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from bus_profiles import BusProfile, load_database
-from fume_hil.errors import InputError
+from fume_hil.errors import InputError, read_text
 
 STOP_S = 3.0  # payload_change: how long the truck must stand still before the load changes
 G = 9.80665
@@ -167,10 +167,7 @@ def load_scenario(name_or_path: str) -> Scenario:
     path = Path(name_or_path)
     if path.suffix == ".toml":
         source = str(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as err:
-            raise InputError(source, f"cannot read scenario ({err.strerror})") from None
+        text = read_text(path, "scenario")
     else:
         entry = resources.files(__name__).joinpath(f"{name_or_path}.toml")
         if not entry.is_file():

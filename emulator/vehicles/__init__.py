@@ -67,6 +67,8 @@ def _read(name_or_path: str) -> tuple[str, str]:
             return str(path), path.read_text(encoding="utf-8")
         except OSError as e:
             raise ProfileError(str(path), "file", e.strerror or str(e)) from None
+        except UnicodeDecodeError as e:
+            raise ProfileError(str(path), "file", f"not UTF-8 text (byte {e.start})") from None
     resource = resources.files(__name__) / f"{name_or_path}.toml"
     if not resource.is_file():
         known = sorted(f.name[:-5] for f in resources.files(__name__).iterdir() if f.name.endswith(".toml"))

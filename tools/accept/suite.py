@@ -15,7 +15,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from fume_hil.errors import InputError
+from fume_hil.errors import InputError, read_text
 from tools.accept.criteria import KINDS, Criterion
 
 CASE_FIELDS = ("vehicle", "cycle", "payload_kg", "scenario", "seed", "duration_s")
@@ -64,10 +64,7 @@ def load_suite(name_or_path: str) -> Suite:
     path = Path(name_or_path)
     if path.suffix == ".toml":
         source = str(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as err:
-            raise InputError(source, f"cannot read suite ({err.strerror})") from None
+        text = read_text(path, "suite")
         base = path.parent
     else:
         entry = resources.files("tools.accept.suites").joinpath(f"{name_or_path}.toml")

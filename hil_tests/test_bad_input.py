@@ -1,0 +1,359 @@
+"""The bad-input catalogue: every kind of file the programs read, broken in every way we could think of.
+
+Each case runs a real command line (in this process, through the same ``main`` the console scripts
+call; three of them also as real processes) on a real broken file, with every output option pointed
+into an empty folder. Each must end with exit status 2 and exactly one line on stderr that names the
+file (or option), the field or line, and what is wrong, and leave no output behind, not even a
+temporary one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import re
+import subprocess
+import sys
+import zipfile
+from collections.abc import Callable
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import can
+import pytest
+
+import emulator.cli
+import fume_agent.cli
+import tools.cli
+from emulator.plant.builtin.build import build_fmu
+
+PROGRAMS: dict[str, Callable[[list[str]], int]] = {
+    "fume-emulator": emulator.cli.main,
+    "fume-agent": fume_agent.cli.main,
+    "fume": tools.cli.main,
+}
+CYCLE_HEADER = "time_s,speed_mps,grade\n"
+
+
+def _shipped(package: str, name: str) -> str:
+    return resources.files(package).joinpath(name).read_text(encoding="utf-8")
+
+
+def _set(toml: str, key: str, value: str) -> str:
+    """The TOML text with the first ``key = ...`` line's value replaced."""
+    changed, count = re.subn(rf"(?m)^({re.escape(key)}\s*=\s*)[^#\n]*", rf"\g<1>{value}", toml, count=1)
+    assert count == 1, key
+    return changed
+
+
+def _blf(path: Path, frames: int = 400) -> None:
+    """A real BLF log, written by python-can, of CCVS1 frames."""
+    with can.BLFWriter(str(path)) as writer:
+        for k in range(frames):
+            writer.on_message_received(
+                can.Message(timestamp=k * 0.1, arbitration_id=0x18FEF100, data=bytes(8), is_extended_id=True)
+            )
+
+
+def _truncated_blf(path: Path) -> None:
+    full = path.with_name("full.blf")
+    _blf(full, frames=20_000)  # several log containers, so the cut falls inside the data
+    data = full.read_bytes()
+    full.unlink()
+    path.write_bytes(data[: len(data) // 2])
+
+
+def _truncated_fmu(path: Path) -> None:
+    data = build_fmu().read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+
+
+def _fmu_without_description(path: Path) -> None:
+    with zipfile.ZipFile(path, "w") as archive:
+        archive.writestr("binaries/readme.txt", "no modelDescription.xml here")
+
+
+@dataclass(frozen=True)
+class Case:
+    id: str
+    program: str
+    args: tuple[str, ...]  # {in} is the broken input's path, {out} the output folder
+    content: str | bytes | Callable[[Path], None] | None  # None: the input does not exist
+    expect: tuple[str, ...]  # what the one line must mention (besides the input's path)
+    name: str = "input"
+    names_file: bool = True  # False: the broken input is an option's value, which ``expect`` names
+
+
+EMULATOR_OUTPUTS = (
+    "--afap",
+    "--record",
+    "{out}/run.blf",
+    "--truth",
+    "{out}/truth.jsonl",
+    "--summary-json",
+    "{out}/summary.json",
+    "--rerun-save",
+    "{out}/run.rrd",
+    "--no-zenoh",
+    "--quiet",
+)
+AGENT_OUTPUTS = (
+    "--estimates",
+    "{out}/e.jsonl",
+    "--advice",
+    "{out}/a.jsonl",
+    "--health",
+    "{out}/h.jsonl",
+    "--rerun-save",
+    "{out}/agent.rrd",
+    "--no-zenoh",
+    "--quiet",
+)
+
+
+def emulator_case(id: str, option: str, name: str, content, *expect: str) -> Case:
+    return Case(id, "fume-emulator", ("run", option, "{in}", *EMULATOR_OUTPUTS), content, expect, name)
+
+
+def cycle(id: str, content, *expect: str) -> Case:
+    return emulator_case(f"cycle-{id}", "--cycle", "cycle.csv", content, *expect)
+
+
+VEHICLE = _shipped("emulator.vehicles", "lmtv.toml")
+BUS = _shipped("bus_profiles", "lmtv.toml")
+SUITE = '[suite]\nname = "s"\n[criteria]\nlost_frames = 0\n[[cases]]\nvehicle = "lmtv"\ncycle = "epa_55mph"\n'
+SCENARIO_EVENT = '[[events]]\nkind = "payload_change"\nat_s = 10\npayload_kg = 100\n'
+MAPPING_PATH = Path(__file__).parents[1] / "emulator/tests/thirdparty/point_mass_truck.toml"
+
+
+def vehicle(id: str, content, *expect: str) -> Case:
+    return emulator_case(f"vehicle-{id}", "--vehicle", "truck.toml", content, *expect)
+
+
+def bus_profile(id: str, content, *expect: str) -> Case:
+    return emulator_case(f"bus-profile-{id}", "--bus-profile", "bus.toml", content, *expect)
+
+
+def scenario(id: str, content, *expect: str) -> Case:
+    return emulator_case(f"scenario-{id}", "--scenario", "faults.toml", content, *expect)
+
+
+def suite(id: str, content, *expect: str) -> Case:
+    return Case(
+        f"suite-{id}", "fume", ("accept", "{in}", "--out", "{out}/acc"), content, expect, "suite.toml"
+    )
+
+
+def fmu(id: str, content, *expect: str) -> Case:
+    return Case(
+        f"fmu-{id}",
+        "fume-emulator",
+        ("run", "--plant", "fmu:{in}", *EMULATOR_OUTPUTS),
+        content,
+        expect,
+        "x.fmu",
+    )
+
+
+def mapping(id: str, content, *expect: str) -> Case:
+    args = ("run", "--plant", "mapping:{in}", *EMULATOR_OUTPUTS)
+    return Case(f"mapping-{id}", "fume-emulator", args, content, expect, "mapping.toml")
+
+
+def recording(id: str, name: str, content, *expect: str) -> Case:
+    return Case(f"recording-{id}", "fume-agent", ("replay", "{in}", *AGENT_OUTPUTS), content, expect, name)
+
+
+def bus_spec(id: str, spec: str, *expect: str) -> Case:
+    args = ("run", "--bus", spec, "--duration", "1", *AGENT_OUTPUTS)
+    return Case(f"bus-spec-{id}", "fume-agent", args, "", (f"bus spec {spec!r}", *expect), names_file=False)
+
+
+# The shipped mapping, bound to a file that exists (the loader checks the FMU only for existence).
+MAPPING_FMU = re.search(r'(?m)^fmu\s*=\s*"([^"]+)"', MAPPING_PATH.read_text(encoding="utf-8"))
+MAPPING = MAPPING_PATH.read_text(encoding="utf-8").replace(MAPPING_FMU.group(1), str(MAPPING_PATH))
+
+CASES = [
+    cycle("missing", None, "cannot read"),
+    cycle("empty", "", "empty"),
+    cycle("header-only", CYCLE_HEADER, "at least 2 samples"),
+    cycle("missing-column", "time_s,speed_mps\n0,0\n1,1\n", "missing column", "grade"),
+    cycle("truncated", CYCLE_HEADER + "0,0,0\n1,2.5,0\n2,3", ":4", "grade", "not a number"),
+    cycle("wrong-type", CYCLE_HEADER + "0,0,0\n1,fast,0\n", ":3", "speed_mps", "not a number"),
+    cycle("nan", CYCLE_HEADER + "0,0,0\n1,nan,0\n2,1,0\n", ":3", "speed_mps", "nan"),
+    cycle("infinite", CYCLE_HEADER + "0,0,0\n1,1,inf\n2,1,0\n", ":3", "grade", "inf"),
+    cycle("time-backwards", CYCLE_HEADER + "0,0,0\n2,1,0\n1,1,0\n", ":4", "time_s", "does not increase"),
+    cycle("time-repeated", CYCLE_HEADER + "0,0,0\n1,1,0\n1,1,0\n", ":4", "time_s", "does not increase"),
+    cycle("negative-speed", CYCLE_HEADER + "0,0,0\n1,-1,0\n", ":3", "speed_mps", "negative"),
+    cycle("impossible-speed", CYCLE_HEADER + "0,0,0\n1,88,0\n", ":3", "speed_mps", "beyond 50"),
+    cycle("impossible-grade", CYCLE_HEADER + "0,0,0\n1,1,5\n", ":3", "grade", "beyond"),
+    cycle("binary", b"\x00\x01\xff\xfe\x80" * 20, "not UTF-8"),
+    vehicle("missing", None, "file"),
+    vehicle("binary", b"\xff\xfe\x00garbage" * 8, "not UTF-8"),
+    vehicle("empty", "", "[vehicle]", "missing"),
+    vehicle("not-toml", "[vehicle\n", "toml"),
+    vehicle("truncated", VEHICLE[: len(VEHICLE) // 2], "toml"),
+    vehicle("wrong-type", _set(VEHICLE, "curb_mass_kg", '"heavy"'), "curb_mass_kg", "number"),
+    vehicle("nan", _set(VEHICLE, "curb_mass_kg", "nan"), "curb_mass_kg", "finite"),
+    vehicle("negative-mass", _set(VEHICLE, "curb_mass_kg", "-5"), "curb_mass_kg", "positive"),
+    vehicle("unknown-key", VEHICLE.replace("[plant]", "[plant]\nturbo_boost = 3", 1), "turbo_boost"),
+    bus_profile("missing", None, "cannot read"),
+    bus_profile("binary", b"\xff\xfe\x00garbage" * 8, "not UTF-8"),
+    bus_profile("empty", "", "bitrate"),
+    bus_profile("not-toml", "[bus\n", "not valid TOML"),
+    bus_profile("truncated", BUS[: len(BUS) // 2], "messages"),
+    bus_profile("unknown-key", BUS + "\n[bogus]\nx = 1\n", "unknown field", "bogus"),
+    bus_profile("wrong-type", _set(BUS, "period_ms", '"often"'), "period_ms", "expected int"),
+    bus_profile("negative-period", _set(BUS, "period_ms", "-10"), "period_ms", "-10"),
+    bus_profile("impossible-address", _set(BUS, "address", "0x1FF"), "address", "claimable"),
+    bus_profile("impossible-bitrate", _set(BUS, "bitrate", "0"), "bitrate", "250000"),
+    bus_profile(
+        "unknown-group",
+        BUS + '\n[messages.NOPE]\necu = "engine"\nperiod_ms = 100\npriority = 6\n',
+        "messages.NOPE",
+        "fume_j1939.dbc",
+    ),
+    scenario("missing", None, "cannot read"),
+    scenario("binary", b"\xff\xfe\x00garbage" * 8, "not UTF-8"),
+    scenario("empty", "", "events", "at least one"),
+    scenario("not-toml", "[[events]\n", "not valid TOML"),
+    scenario("unknown-kind", SCENARIO_EVENT.replace("payload_change", "teleport"), "kind", "teleport"),
+    scenario("unknown-key", SCENARIO_EVENT + "colour = 1\n", "events[0]", "colour"),
+    scenario("wrong-type", SCENARIO_EVENT.replace("payload_kg = 100", 'payload_kg = "lots"'), "payload_kg"),
+    scenario("nan", SCENARIO_EVENT.replace("at_s = 10", "at_s = nan"), "at_s"),
+    scenario("negative-time", SCENARIO_EVENT.replace("at_s = 10", "at_s = -5"), "at_s"),
+    scenario("impossible-payload", SCENARIO_EVENT.replace("100", "1e9"), "payload_kg"),
+    scenario("two-triggers", SCENARIO_EVENT + "at_m = 100\n", "events[0]", "exactly one trigger"),
+    suite("missing", None, "cannot read"),
+    suite("binary", b"\xff\xfe\x00garbage" * 8, "not UTF-8"),
+    suite("empty", "", "cases"),
+    suite("not-toml", "[suite\n", "not valid TOML"),
+    suite("unknown-key", SUITE + "bogus = 1\n", "bogus", "unknown field"),
+    suite("wrong-type", SUITE.replace('"epa_55mph"', "55"), "cycle"),
+    suite("unknown-criterion", SUITE.replace("lost_frames = 0", "happiness = 1"), "happiness"),
+    suite("impossible-criterion", SUITE.replace("lost_frames = 0", "lost_frames = -1"), "lost_frames"),
+    suite("unknown-vehicle", SUITE.replace('"lmtv"', '"bicycle"'), "bicycle"),
+    fmu("missing", None, "no such file"),
+    fmu("not-a-zip", "plain text", "not a readable FMU"),
+    fmu("truncated", _truncated_fmu, "not a readable FMU"),
+    fmu("no-model-description", _fmu_without_description, "not a readable FMU"),
+    mapping("missing", None, "cannot read"),
+    mapping("binary", b"\xff\xfe\x00garbage" * 8, "not UTF-8"),
+    mapping("empty", "", "fmu"),
+    mapping("not-toml", "fmu = \n", "not valid TOML"),
+    mapping("unknown-key", "turbo = 1\n" + MAPPING, "turbo"),
+    mapping("wrong-type", re.sub(r"(?m)^fmu\s*=.*$", "fmu = 3", MAPPING), "fmu"),
+    mapping("fmu-missing", MAPPING.replace(str(MAPPING_PATH), "nowhere.fmu"), "fmu", "does not exist"),
+    mapping("inputs-missing", re.sub(r"(?ms)^\[inputs\].*?(?=^\[)", "", MAPPING), "inputs"),
+    recording("missing", "run.blf", None, "no such recording"),
+    recording("empty-blf", "run.blf", "", "empty file"),
+    recording("empty-asc", "run.asc", "", "empty file"),
+    recording("not-blf", "run.blf", "garbage" * 100, "not a BLF file"),
+    recording("cut-header", "run.blf", b"LOGG\x90\x00\x00\x00", "header is cut short"),
+    recording("truncated-blf", "run.blf", _truncated_blf, "damaged after the readable part"),
+    recording(
+        "bad-asc-line",
+        "run.asc",
+        "date Mon\nbase hex\n0.1 1 xyz Rx d 8\n",
+        "damaged",
+    ),
+    recording("wrong-suffix", "run.txt", "x", "unsupported bus log suffix"),
+    Case(
+        "recording-folder-without-log",
+        "fume",
+        ("dashboard", "{in}", "--rerun-save", "{out}/d.rrd"),
+        lambda path: path.mkdir(),
+        ("expected one bus",),
+        "rec",
+    ),
+    Case(
+        "recording-metadata-garbage",
+        "fume",
+        ("dashboard", "{in}", "--rerun-save", "{out}/d.rrd"),
+        lambda path: (path.mkdir(), (path / "metadata.json").write_text("{not json")),
+        ("bus_log",),
+        "rec",
+    ),
+    Case(
+        "recording-replay-empty",
+        "fume",
+        ("replay", "{in}", "--bus", "virtual:bad-input", "--afap"),
+        "",
+        ("empty file",),
+        "run.blf",
+    ),
+    bus_spec("unknown-transport", "carrier-pigeon:1", "unknown transport"),
+    bus_spec("bad-group", "udp_multicast:300.1.1.1", "not an IPv4 address"),
+    bus_spec("bad-port", "udp_multicast:239.74.1.1:99999", "port"),
+    Case(
+        "zenoh-connect",
+        "fume-agent",
+        ("replay", "{in}", "--zenoh-connect", "localhost:7447", "--estimates", "{out}/e.jsonl"),
+        _blf,
+        ("--zenoh-connect", "not a zenoh endpoint"),
+        "run.blf",
+        False,
+    ),
+    Case(
+        "zenoh-listen",
+        "fume-emulator",
+        ("run", "--zenoh-listen", "tcp 127.0.0.1", "--duration", "1", "--truth", "{out}/t.jsonl"),
+        "",
+        ("--zenoh-listen", "not a zenoh endpoint"),
+        "unused",
+        False,
+    ),
+]
+
+
+def _run(case: Case, folder: Path) -> tuple[int, list[str], Path, Path]:
+    inputs, outputs = folder / "in", folder / "out"
+    inputs.mkdir()
+    outputs.mkdir()
+    path = inputs / case.name
+    if isinstance(case.content, str):
+        path.write_text(case.content, encoding="utf-8")
+    elif isinstance(case.content, bytes):
+        path.write_bytes(case.content)
+    elif case.content is not None:
+        case.content(path)
+    args = [arg.replace("{in}", str(path)).replace("{out}", str(outputs)) for arg in case.args]
+    stderr = io.StringIO()
+    with contextlib.redirect_stderr(stderr), contextlib.redirect_stdout(io.StringIO()):
+        code = PROGRAMS[case.program](args)
+    return code, stderr.getvalue().splitlines(), path, outputs
+
+
+@pytest.mark.parametrize("case", CASES, ids=[case.id for case in CASES])
+def test_bad_input_gets_one_line_exit_2_and_leaves_nothing_behind(case, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, lines, path, outputs = _run(case, tmp_path)
+    assert code == 2 and len(lines) == 1, lines
+    line = lines[0]
+    assert line.startswith(f"{case.program}: error: "), line
+    assert str(path) in line or not case.names_file, line
+    for word in case.expect:
+        assert word.lower() in line.lower(), (word, line)
+    assert not [p for p in outputs.rglob("*") if p.is_file()], "an output was written"
+    assert not list(tmp_path.glob("*.part*")), "a temporary file was left"
+
+
+@pytest.mark.parametrize(
+    "program, module, args",
+    [
+        ("fume-emulator", "emulator.cli", ["run", "--cycle", "{in}", "--afap", "--record", "{out}/r.blf"]),
+        ("fume-agent", "fume_agent.cli", ["replay", "{in}", "--no-zenoh", "--estimates", "{out}/e.jsonl"]),
+        ("fume", "tools.cli", ["accept", "{in}", "--out", "{out}/acc"]),
+    ],
+)
+def test_the_programs_themselves_exit_with_status_2(program, module, args, tmp_path):
+    broken = tmp_path / (
+        "in.csv" if program == "fume-emulator" else "in.blf" if program == "fume-agent" else "in.toml"
+    )
+    broken.write_text("time_s,speed_mps,grade\n0,0,0\n1,-3,0\n" if program == "fume-emulator" else "")
+    argv = [arg.replace("{in}", str(broken)).replace("{out}", str(tmp_path)) for arg in args]
+    done = subprocess.run([sys.executable, "-m", module, *argv], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.count("\n") == 1 and done.stderr.startswith(f"{program}: error: {broken}"), done.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == [broken.name]
