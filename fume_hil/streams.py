@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from fume_hil.atomic import AtomicTextFile
-from fume_hil.errors import InputError
+from fume_hil.errors import InputError, read_text
 
 KINDS = ("truth", "estimate", "health", "advice")
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
@@ -204,14 +204,13 @@ class StreamCollector:
 
 
 def read_jsonl(path: Path) -> list[Sample]:
-    """Samples of a JSON Lines stream file; raises ValueError naming the file and line when malformed."""
+    """Samples of a JSON Lines stream file; raises InputError naming the file and line when malformed."""
     samples = []
-    with path.open(encoding="utf-8") as stream:
-        for number, line in enumerate(stream, 1):
-            if not line.strip():
-                continue
-            try:
-                samples.append(Sample.from_json(line))
-            except (ValueError, KeyError, TypeError) as err:
-                raise ValueError(f"{path}:{number}: not a stream sample ({err})") from None
+    for number, line in enumerate(read_text(path, "stream file").splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            samples.append(Sample.from_json(line))
+        except (ValueError, KeyError, TypeError, AttributeError) as err:
+            raise InputError(f"{path}:{number}", f"not a stream sample ({err})") from None
     return samples

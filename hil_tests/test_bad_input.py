@@ -64,6 +64,15 @@ def _truncated_blf(path: Path) -> None:
     path.write_bytes(data[: len(data) // 2])
 
 
+def _recording_with_truth(truth: bytes) -> Callable[[Path], None]:
+    def make(folder: Path) -> None:
+        folder.mkdir()
+        _blf(folder / "bus.blf")
+        (folder / "truth.jsonl").write_bytes(truth)
+
+    return make
+
+
 def _truncated_fmu(path: Path) -> None:
     data = build_fmu().read_bytes()
     path.write_bytes(data[: len(data) // 2])
@@ -282,6 +291,24 @@ CASES = [
         "",
         ("empty file",),
         "run.blf",
+    ),
+    Case(
+        "recording-truth-not-a-sample",
+        "fume",
+        ("dashboard", "{in}", "--rerun-save", "{out}/d.rrd"),
+        _recording_with_truth(
+            b'{"name": "mass_kg", "value": 1, "t_sim": 0, "t_wall": 0, "seq": 0}\n{"name": 3}\n'
+        ),
+        ("truth.jsonl:2", "not a stream sample"),
+        "rec",
+    ),
+    Case(
+        "recording-truth-binary",
+        "fume",
+        ("dashboard", "{in}", "--rerun-save", "{out}/d.rrd"),
+        _recording_with_truth(b"\xff\xfe\x00" * 30),
+        ("truth.jsonl", "not UTF-8"),
+        "rec",
     ),
     bus_spec("unknown-transport", "carrier-pigeon:1", "unknown transport"),
     bus_spec("bad-group", "udp_multicast:300.1.1.1", "not an IPv4 address"),

@@ -28,11 +28,12 @@ from bus_profiles import load_database
 from fume_agent.bus_input import recorded_frames
 from fume_agent.commands._common import AgentRun, add_common_arguments
 from fume_agent.decoder import Decoded, J1939Decoder
+from fume_agent.installations import installation
 from fume_hil.can_bits import extended_frame_bits
 from fume_hil.dashboard import BUS_STATS, ECONOMY, OPERATING_POINT
 from fume_hil.dashboard import blueprint as dashboard_blueprint
 from fume_hil.errors import InputError
-from fume_hil.streams import read_jsonl
+from fume_hil.streams import Sample, read_jsonl
 from fume_hil.viz import EPOCH_THRESHOLD_S, RerunLog, add_rerun_arguments
 from tools.record import METADATA, STREAM_FILES, bus_log_of
 
@@ -143,12 +144,8 @@ def _bsfc_colour(fuel_lph: float | None, power_kw: float) -> tuple[int, int, int
     return (round(255 * share), round(255 * (1.0 - share)), 40)
 
 
-def _log_truth(rerun: RerunLog, path: Path, wall_clock: bool) -> int:
+def _log_truth(rerun: RerunLog, samples: list[Sample], wall_clock: bool) -> int:
     """Truth on the frames' time base (wall time for a live recording); returns the samples drawn."""
-    try:
-        samples = read_jsonl(path)
-    except ValueError as err:
-        raise InputError(str(path), str(err)) from None
     fuel_at: dict[float, float] = {}
     speed_at: dict[float, tuple[float, float]] = {}  # t_sim: (drawn time, speed)
     for sample in samples:
@@ -199,6 +196,12 @@ def run(args: argparse.Namespace) -> int:
     truth = args.truth or _truth_beside(args.recording, log)
     if args.truth is not None and not args.truth.is_file():
         raise InputError(str(args.truth), "no such truth file")
+    vehicle = args.vehicle or info.get("vehicle") or "lmtv"
+    installation(vehicle)  # checked, like the truth and the log, before the recording is opened
+    # On a live recording's wall-clock time base (told by its first frame), else on simulation time.
+    first = next(iter(recorded_frames(log)), None)
+    wall_clock = first is not None and first.timestamp > EPOCH_THRESHOLD_S
+    truth_samples = read_jsonl(truth) if truth is not None else []
     database = load_database()
     decoder = J1939Decoder(database, guard_sources=False)  # every group, every signal, every sender
     groups = sorted(message.name for message in database.messages)
@@ -211,13 +214,9 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, lambda signum, frame: stop.set())
     signal.signal(signal.SIGINT, lambda signum, frame: stop.set())
     figures = _BusFigures(rerun, args.bitrate or info.get("bitrate") or DEFAULT_BITRATE)
-    vehicle = args.vehicle or info.get("vehicle") or "lmtv"
     agent = None if args.no_agent else AgentRun(_agent_args(vehicle), "dashboard", rerun=rerun)
-    # Truth first: on a live recording's wall-clock time base (told by its first frame), else on simulation
-    # time; a viewer then has it at hand when the frames start to arrive.
-    first = next(iter(recorded_frames(log)), None)
-    wall_clock = first is not None and first.timestamp > EPOCH_THRESHOLD_S
-    truth_samples = _log_truth(rerun, truth, wall_clock) if truth is not None else 0
+    # Truth first: a viewer then has it at hand when the frames start to arrive.
+    drawn_truth = _log_truth(rerun, truth_samples, wall_clock)
 
     def draw(source: Iterable[can.Message]) -> Iterator[can.Message]:
         for frame in source:
@@ -244,7 +243,7 @@ def run(args: argparse.Namespace) -> int:
         rerun.flush()
         complete = True
         if not args.quiet:
-            print(_describe(log, decoder, truth, truth_samples), file=sys.stderr, flush=True)
+            print(_describe(log, decoder, truth, drawn_truth), file=sys.stderr, flush=True)
         if args.rerun_serve and not stop.is_set():
             if not args.quiet:
                 print("serving until SIGINT or SIGTERM", file=sys.stderr, flush=True)
