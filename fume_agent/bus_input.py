@@ -43,7 +43,7 @@ def recorded_frames(path: Path) -> Iterator[can.Message]:
     if not path.is_file():
         raise InputError(str(path), "no such recording")
     if path.stat().st_size == 0:
-        raise InputError(str(path), "empty file")
+        raise InputError(str(path), "cannot open recording (empty file)")
     if path.suffix.lower() == ".blf":
         try:
             file = path.open("rb")
