@@ -30,6 +30,7 @@ import numpy as np
 
 from bus_profiles import load_bus_profile
 from emulator.vehicles import load_vehicle
+from fume_hil import atomic
 from fume_hil.streams import Sample, read_jsonl
 from tools.benchmarks import run_cases
 from tools.processes import record_afap
@@ -199,7 +200,9 @@ def main(argv: list[str] | None = None) -> int:
         print()
     print(_verdict(matrix, payload))
     if args.json:
-        args.json.write_text(json.dumps({"matrix": matrix, "payload": payload, "offset": offsets}, indent=1))
+        atomic.write_text(
+            args.json, json.dumps({"matrix": matrix, "payload": payload, "offset": offsets}, indent=1)
+        )
     return 0
 
 

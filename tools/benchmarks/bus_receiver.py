@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+from fume_hil import atomic
 from fume_hil.bus import open_bus
 
 
@@ -36,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
                 break
     finally:
         bus.shutdown()
-    args.out.write_text(json.dumps({"frames": frames}))
+    atomic.write_text(args.out, json.dumps({"frames": frames}))
     return 0
 
 

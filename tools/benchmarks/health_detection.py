@@ -25,6 +25,7 @@ from pathlib import Path
 from emulator.vehicles import load_vehicle
 from fume_agent.health.detectors import shewhart_threshold
 from fume_agent.health.monitor import CHANNELS, CUSUM_K, FALSE_ALARM_MARGIN, HORIZON_S
+from fume_hil import atomic
 from fume_hil.streams import Sample, read_jsonl
 from tools.benchmarks import run_cases
 from tools.health_scoring import ALARMS, alarm_time, detection, driving_seconds, false_alarms
@@ -159,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     hours = sum(float(r["driving h"]) for r in healthy)
     print(f"\n{false_total:.0f} false alarms over {hours:.2f} h of healthy driving (floor: 0 over >= 2 h)")
     if args.json:
-        args.json.write_text(json.dumps({"faults": faults, "healthy": healthy}, indent=1))
+        atomic.write_text(args.json, json.dumps({"faults": faults, "healthy": healthy}, indent=1))
     return 0
 
 
