@@ -58,7 +58,7 @@ def _blf(path: Path, frames: int = 400) -> None:
 
 def _truncated_blf(path: Path) -> None:
     full = path.with_name("full.blf")
-    _blf(full, frames=20_000)  # several log containers, so the cut falls inside the data
+    _blf(full, frames=6_000)  # three log containers, so the cut falls inside the data
     data = full.read_bytes()
     full.unlink()
     path.write_bytes(data[: len(data) // 2])
