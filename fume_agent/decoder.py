@@ -82,9 +82,7 @@ _GOOD = frozenset(
     }
 )
 _SUSPICIOUS = ("spoofed_", "contested_")
-
-
-_finite = math.isfinite
+_finite = math.isfinite  # one name to look up per frame, not two
 
 
 def _rejection(frame: can.Message) -> str:
