@@ -14,7 +14,7 @@ from typing import BinaryIO
 
 import can
 
-from fume_hil.bus import open_bus
+from fume_hil.bus import Receiver, open_bus
 from fume_hil.errors import InputError
 
 READABLE_SUFFIXES = (".blf", ".asc", ".log", ".csv", ".mf4", ".trc")
@@ -22,15 +22,28 @@ READABLE_SUFFIXES = (".blf", ".asc", ".log", ".csv", ".mf4", ".trc")
 _DAMAGE = (ValueError, EOFError, IndexError, struct.error, zlib.error)
 
 
-def live_frames(spec: str | None, stop: threading.Event, poll_s: float = 0.2) -> Iterator[can.Message | None]:
-    """Frames as they arrive; yields ``None`` when a poll interval passes without one (so the caller can
-    notice a silent bus). The agent only ever reads: it never calls ``send``."""
-    bus = open_bus(spec)
-    try:
-        while not stop.is_set():
-            yield bus.recv(timeout=poll_s)
-    finally:
-        bus.shutdown()
+class LiveFrames:
+    """Frames as they arrive; ``None`` when a poll interval passes without one (so the caller can notice
+    a silent bus) or when what arrived was no frame (counted in ``unreadable``). The agent only ever
+    reads: it never calls ``send``."""
+
+    def __init__(self, spec: str | None, stop: threading.Event, poll_s: float = 0.2) -> None:
+        self.spec = spec
+        self.stop = stop
+        self.poll_s = poll_s
+        self._receiver: Receiver | None = None
+
+    @property
+    def unreadable(self) -> int:
+        return 0 if self._receiver is None else self._receiver.unreadable
+
+    def __iter__(self) -> Iterator[can.Message | None]:
+        self._receiver = receiver = Receiver(open_bus(self.spec))
+        try:
+            while not self.stop.is_set():
+                yield receiver.recv(self.poll_s)
+        finally:
+            receiver.bus.shutdown()
 
 
 def recorded_frames(path: Path) -> Iterator[can.Message]:

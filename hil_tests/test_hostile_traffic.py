@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import random
 import re
+import socket
 import subprocess
 import sys
 import time
@@ -61,6 +62,18 @@ def _hostile(t: float, rng: random.Random) -> list[can.Message]:
             for f in bam_frames(0xFEE3, bytes([0xFF] * 19 + [0x50, 0x11] + [0xFF] * 19), 0x2A)
         ]
     return frames
+
+
+GARBAGE_DATAGRAMS = 5
+
+
+def _send_garbage(spec: str, count: int) -> None:
+    """Datagrams on the bus's multicast group that python-can cannot unpack into a frame."""
+    _, group, port = spec.split(":")
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton("127.0.0.1"))
+        for k in range(count):
+            sock.sendto(b"\xc1 not a packed frame " + bytes([k]), (group, int(port)))
 
 
 def _write(path: Path, messages: list[can.Message]) -> None:
@@ -150,12 +163,14 @@ def test_a_burst_at_full_bus_load_reaches_the_live_agent_frame_for_frame(bench, 
                 for message in burst[k : k + 190]:
                     bus.send(message)
                 time.sleep(max(0.0, started + (k + 190) / 1900 - time.perf_counter()))
+            _send_garbage(bench.bus, GARBAGE_DATAGRAMS)  # crashed the agent once: no packed frame
         finally:
             bus.shutdown()
         assert wait_for(agent, 30.0) == 0
     summary = (tmp_path / "agent.log").read_text()
     print(summary)
     assert _figure(summary, "frames") == len(burst)
+    assert f"bus: {GARBAGE_DATAGRAMS} messages were no CAN frame (skipped)" in summary
     # The engine was heard first sending CCVS1 and EEC1 (a cut-short one), so those from 0x2A and 0x2B
     # are spoofs; VDC2 was first heard from the hostile 0x4C, which then owns it (first sender wins).
     ids = [m.arbitration_id for m in burst if not m.is_remote_frame and m.dlc == 8 and m.is_extended_id]

@@ -151,11 +151,12 @@ def _check(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from fume_hil.bus import default_spec, open_bus
+    from fume_hil.bus import Receiver, default_spec, open_bus
 
     _check(args)
     spec = args.bus or default_spec()
     bus = open_bus(spec)
+    receiver = Receiver(bus)  # a datagram that is no frame is counted, and the recording goes on
     stop = threading.Event()
 
     def request_stop(signum: int, frame: object) -> None:
@@ -182,7 +183,7 @@ def run(args: argparse.Namespace) -> int:
         try:
             while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
                 run_info.poll()
-                frame = bus.recv(timeout=0.2)
+                frame = receiver.recv(0.2)
                 if frame is not None:
                     writer.on_message_received(frame)
                     frames += 1
@@ -206,6 +207,7 @@ def run(args: argparse.Namespace) -> int:
         "frames": frames,
         "streams": {STREAM_FILES[kind]: count for kind, count in sorted(streams.counts.items())},
         "malformed_samples": streams.malformed,
+        "unreadable_bus_messages": receiver.unreadable,
         "started": datetime.datetime.fromtimestamp(started, datetime.UTC).isoformat(),
         "started_unix": started,
         "duration_s": round(ended - started, 3),

@@ -5,10 +5,11 @@ from __future__ import annotations
 import argparse
 import gc
 import signal
+import sys
 import threading
 import time
 
-from fume_agent.bus_input import live_frames
+from fume_agent.bus_input import LiveFrames
 from fume_agent.commands._common import AgentRun, add_common_arguments
 from fume_hil.bus import default_spec, parse_spec
 
@@ -40,10 +41,13 @@ def run(args: argparse.Namespace) -> int:
     gc.collect()
     gc.freeze()
     gc.set_threshold(200_000, 50, 100)
+    frames = LiveFrames(args.bus, stop)
     complete = False
     try:
-        agent.consume(live_frames(args.bus, stop))
+        agent.consume(frames)
         complete = True
     finally:
         agent.close(complete)
+    if frames.unreadable and not args.quiet:
+        print(f"bus: {frames.unreadable} messages were no CAN frame (skipped)", file=sys.stderr)
     return 0

@@ -74,3 +74,22 @@ def open_bus(spec: str | BusSpec | None = None) -> can.BusABC:
     """Open the bus a spec names (the default bus when ``None``)."""
     parsed = spec if isinstance(spec, BusSpec) else parse_spec(spec or default_spec())
     return _TRANSPORTS[parsed.transport].open(parsed)
+
+
+class Receiver:
+    """``bus.recv`` for a listener that must not die of bad traffic: what the transport cannot turn into
+    a frame (on udp_multicast, a datagram that is no packed CAN frame) is skipped and counted in
+    ``unreadable``. A failing interface (an OSError underneath) still raises."""
+
+    def __init__(self, bus: can.BusABC) -> None:
+        self.bus = bus
+        self.unreadable = 0
+
+    def recv(self, timeout: float) -> can.Message | None:
+        try:
+            return self.bus.recv(timeout=timeout)
+        except can.CanOperationError as err:
+            if isinstance(err.__cause__, OSError):
+                raise
+            self.unreadable += 1
+            return None
