@@ -7,7 +7,7 @@ import io
 import struct
 import threading
 import zlib
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from itertools import islice
 from pathlib import Path
 from typing import BinaryIO
@@ -27,10 +27,18 @@ class LiveFrames:
     a silent bus) or when what arrived was no frame (counted in ``unreadable``). The agent only ever
     reads: it never calls ``send``."""
 
-    def __init__(self, spec: str | None, stop: threading.Event, poll_s: float = 0.2) -> None:
+    def __init__(
+        self,
+        spec: str | None,
+        stop: threading.Event,
+        poll_s: float = 0.2,
+        on_open: Callable[[], None] | None = None,
+    ) -> None:
+        """``on_open`` is called once the bus is open: from then on no frame is missed."""
         self.spec = spec
         self.stop = stop
         self.poll_s = poll_s
+        self.on_open = on_open
         self._receiver: Receiver | None = None
 
     @property
@@ -39,6 +47,8 @@ class LiveFrames:
 
     def __iter__(self) -> Iterator[can.Message | None]:
         self._receiver = receiver = Receiver(open_bus(self.spec))
+        if self.on_open is not None:
+            self.on_open()
         try:
             while not self.stop.is_set():
                 yield receiver.recv(self.poll_s)

@@ -141,6 +141,8 @@ class J1939Decoder:
         self.owners: dict[int, int] = {}  # broadcast PGN -> the source address that sends it
         self.claims: dict[int, int] = {}  # source address -> the NAME that claimed it
         self.contested: set[int] = set()  # addresses claimed by two NAMEs
+        # --- hook: told of every frame the source guard refuses (reason, frame time), to flag it live.
+        self.on_suspicious: Callable[[str, float], None] | None = None
         # The per-frame outcomes are plain ints (a Counter update costs more than the rest of a
         # frame's routing); the rare ones go to the Counter. ``counters`` merges them.
         self._frames = 0
@@ -181,6 +183,8 @@ class J1939Decoder:
             return self._decode(pgn, source, frame.timestamp, data)  # counts why it is not unpacked
         if refused is not None:
             self._other[refused] += 1
+            if self.on_suspicious is not None and refused.startswith(_SUSPICIOUS):
+                self.on_suspicious(refused, frame.timestamp)
             return None
         if pgn == PGN_TP_CM:
             self._other["transport"] += 1
@@ -192,11 +196,11 @@ class J1939Decoder:
             done = self.bam.on_dt(source, bytes(data), frame.timestamp)
             if done is None:
                 return None
-            if self._spoofed(done.pgn, done.source):
+            if self._spoofed(done.pgn, done.source, done.timestamp):
                 return None
             return self._decode(done.pgn, done.source, done.timestamp, done.data)
         if pgn == PGN_ADDRESS_CLAIMED:
-            self._on_claim(source, data)
+            self._on_claim(source, data, frame.timestamp)
             return None
         return self._decode(pgn, source, frame.timestamp, data)  # outside the DBC: a raw handler, or counted
 
@@ -218,17 +222,17 @@ class J1939Decoder:
             self._routes[arbitration_id] = route
         return route
 
-    def _spoofed(self, pgn: int, source: int) -> bool:
+    def _spoofed(self, pgn: int, source: int, timestamp: float) -> bool:
         """For a group reassembled from transport: whether it came from another than its sender."""
         layout = self._index.get(pgn)
         if layout is None or not self.guard_sources or not layout.broadcast:
             return False
         if self.owners.setdefault(pgn, source) == source:
             return False
-        self._other[f"spoofed_{layout.name}_from_0x{source:02x}"] += 1
+        self._suspect(f"spoofed_{layout.name}_from_0x{source:02x}", timestamp)
         return True
 
-    def _on_claim(self, source: int, data: bytes | bytearray) -> None:
+    def _on_claim(self, source: int, data: bytes | bytearray, timestamp: float) -> None:
         """A second NAME at a claimed address: a node that does not yield, or one that pretends."""
         if len(data) != 8:
             self._other["bad_length_address_claim"] += 1
@@ -239,7 +243,7 @@ class J1939Decoder:
             self._other["network_management"] += 1
             return
         self.contested.add(source)
-        self._other[f"contested_0x{source:02x}"] += 1
+        self._suspect(f"contested_0x{source:02x}", timestamp)
         # Routes already worked out for this address would still let its frames through.
         self._routes = {i: r for i, r in self._routes.items() if r[2] != source}
 
@@ -275,6 +279,15 @@ class J1939Decoder:
             values[name] = raw * scale + offset if raw <= largest else None
         self._decoded += 1
         return _make_decoded(Decoded, (layout.name, pgn, source, timestamp, values))
+
+    def _suspect(self, reason: str, timestamp: float) -> None:
+        self._other[reason] += 1
+        if self.on_suspicious is not None:
+            self.on_suspicious(reason, timestamp)
+
+    def count(self, reason: str) -> int:
+        """Frames counted under one of the rare outcomes (a refusal's reason)."""
+        return self._other[reason]
 
     def unaccounted(self) -> int:
         """Frames (and reassembled messages) without exactly one outcome among ``counters``: always 0.

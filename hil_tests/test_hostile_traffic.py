@@ -19,7 +19,7 @@ from fume_hil.bus import open_bus
 from fume_hil.j1939 import frame_id
 from fume_hil.j1939.transport import CM_ABORT, CM_RTS, bam_frames
 from fume_hil.streams import read_jsonl
-from tools.processes import AGENT_READY_S, record_afap, running, wait_for
+from tools.processes import record_afap, running, stop
 
 CCVS1_STOPPED = bytes([0xFF, 0x00, 0x00, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF])  # 0 km/h
 EEC1_IDLE = bytes([0xFF, 0x7D, 0x7D, 0x00, 0x00, 0xFF, 0xFF, 0xFF])  # 0 % torque, 0 rpm
@@ -67,6 +67,14 @@ def _hostile(t: float, rng: random.Random) -> list[can.Message]:
 GARBAGE_DATAGRAMS = 5
 
 
+def _wait_until_listening(log: Path, timeout_s: float = 120.0) -> None:
+    """Until the agent says its bus is open (seconds, on a loaded machine: the imports alone)."""
+    deadline = time.monotonic() + timeout_s
+    while "listening on" not in log.read_text():
+        assert time.monotonic() < deadline, log.read_text()
+        time.sleep(0.1)
+
+
 def _send_garbage(spec: str, count: int) -> None:
     """Datagrams on the bus's multicast group that python-can cannot unpack into a frame."""
     _, group, port = spec.split(":")
@@ -96,7 +104,7 @@ def _interleave(recorded: Path, clean: Path, hostile: Path) -> int:
     return len(extra)
 
 
-def _replay(log: Path, estimates: Path) -> str:
+def _replay(log: Path, estimates: Path, *extra: str) -> str:
     done = subprocess.run(
         [
             sys.executable,
@@ -107,6 +115,7 @@ def _replay(log: Path, estimates: Path) -> str:
             "--estimates",
             str(estimates),
             "--no-zenoh",
+            *extra,
         ],
         capture_output=True,
         text=True,
@@ -125,7 +134,7 @@ def test_spoofs_and_broken_frames_change_no_estimate_and_are_reported(tmp_path):
     record_afap(recorded, "--cycle", "hhddt_transient", "--duration", "120", "--seed", "3")
     injected = _interleave(recorded, clean, hostile)
     clean_summary = _replay(clean, tmp_path / "clean.jsonl")
-    summary = _replay(hostile, tmp_path / "hostile.jsonl")
+    summary = _replay(hostile, tmp_path / "hostile.jsonl", "--health", str(tmp_path / "health.jsonl"))
     print(summary)
 
     def stream(path: Path) -> list[tuple]:
@@ -141,6 +150,12 @@ def test_spoofs_and_broken_frames_change_no_estimate_and_are_reported(tmp_path):
     for counter in ("spoofed_EC1_from_0x2a", "contested_0x90", "reserved_edp_bit", "error_frames"):
         assert _figure(summary, counter) >= 1, counter
     assert _figure(summary, "suspicious") > 3 * 1100 and _figure(summary, "malformed") > 4 * 1100
+    # Flagged as it happens, too: a health sample per second per reason, counting the frames refused.
+    flags = [s for s in read_jsonl(tmp_path / "health.jsonl") if s.name == "suspicious_traffic"]
+    ccvs1 = [s for s in flags if s.extra["reason"] == "spoofed_CCVS1_from_0x2a"]
+    assert len(ccvs1) >= 110 and ccvs1[-1].value <= _figure(summary, "spoofed_CCVS1_from_0x2a")
+    assert [s.value for s in ccvs1] == sorted(s.value for s in ccvs1) and ccvs1[0].t_sim >= 6.0
+    assert {s.extra["reason"] for s in flags} >= {"spoofed_EC1_from_0x2a", "contested_0x90"}
 
 
 def test_a_burst_at_full_bus_load_reaches_the_live_agent_frame_for_frame(bench, tmp_path):
@@ -153,9 +168,9 @@ def test_a_burst_at_full_bus_load_reaches_the_live_agent_frame_for_frame(bench, 
             arbitration_id=0x18FEF100, data=bytes([0xFF, 0, k % 200, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF])
         )
         burst.append(_hostile(k / 1900, rng)[k % 9] if k % 4 == 3 else good)
-    args = ["run", "--bus", bench.bus, "--duration", "12", "--no-zenoh"]
+    args = ["run", "--bus", bench.bus, "--no-zenoh"]
     with running("fume_agent.cli", args, log=tmp_path / "agent.log") as agent:
-        time.sleep(AGENT_READY_S + 4)  # on a loaded machine the agent takes seconds to start listening
+        _wait_until_listening(tmp_path / "agent.log")
         bus = open_bus(bench.bus)
         try:
             started = time.perf_counter()
@@ -166,7 +181,8 @@ def test_a_burst_at_full_bus_load_reaches_the_live_agent_frame_for_frame(bench, 
             _send_garbage(bench.bus, GARBAGE_DATAGRAMS)  # crashed the agent once: no packed frame
         finally:
             bus.shutdown()
-        assert wait_for(agent, 30.0) == 0
+        time.sleep(1.0)  # what is in flight is read before the agent is told to stop
+        assert stop(agent) == 0
     summary = (tmp_path / "agent.log").read_text()
     print(summary)
     assert _figure(summary, "frames") == len(burst)

@@ -22,6 +22,8 @@ from fume_hil.j1939.ids import PGN_DM1
 from fume_hil.streams import StreamPublisher, add_zenoh_arguments, open_session_from_args
 from fume_hil.viz import RerunLog, add_rerun_arguments
 
+SUSPICIOUS_FLAG_PERIOD_S = 1.0
+
 
 def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--vehicle", default="lmtv", help="installation: lmtv, mrap or class8 (default lmtv)")
@@ -87,8 +89,21 @@ class AgentRun:
         )
         self.decoder = J1939Decoder(wanted=merge_wanted(WANTED_GROUPS, ECONOMY_GROUPS, HEALTH_GROUPS))
         self.decoder.raw_handlers[PGN_DM1] = self.health.on_dm1
+        self.decoder.on_suspicious = self._flag_suspicious
+        self._flagged_at: dict[str, float] = {}
         self.pipeline = Pipeline(self._emit, config)
         self.quiet = args.quiet
+
+    def _flag_suspicious(self, reason: str, t: float) -> None:
+        """Spoofed groups and contested addresses as health samples ``suspicious_traffic`` (the value:
+        frames refused for that reason so far, named in ``reason``), at most one a second per reason."""
+        last = self._flagged_at.get(reason)
+        if last is not None and t - last < SUSPICIOUS_FLAG_PERIOD_S:
+            return
+        self._flagged_at[reason] = t
+        self.health_sink(
+            "suspicious_traffic", float(self.decoder.count(reason)), t, {"reason": reason, "t_ref": t}
+        )
 
     def _emit(self, estimate: Estimate) -> None:
         self.sink(estimate)

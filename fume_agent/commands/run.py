@@ -22,6 +22,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
+def _listening(spec: str) -> None:
+    print(f"listening on {spec} (listen-only)", file=sys.stderr, flush=True)
+
+
 def run(args: argparse.Namespace) -> int:
     parse_spec(args.bus or default_spec())  # a bad spec fails before any output is opened
     stop = threading.Event()
@@ -41,7 +45,8 @@ def run(args: argparse.Namespace) -> int:
     gc.collect()
     gc.freeze()
     gc.set_threshold(200_000, 50, 100)
-    frames = LiveFrames(args.bus, stop)
+    spec = args.bus or default_spec()
+    frames = LiveFrames(spec, stop, on_open=None if args.quiet else lambda: _listening(spec))
     complete = False
     try:
         agent.consume(frames)
