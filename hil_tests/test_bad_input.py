@@ -325,7 +325,15 @@ CASES = [
     Case(
         "zenoh-listen",
         "fume-emulator",
-        ("run", "--zenoh-listen", "tcp 127.0.0.1", "--duration", "1", "--truth", "{out}/t.jsonl"),
+        (
+            "run",
+            "--zenoh-listen",
+            "tcp 127.0.0.1",
+            "--record",
+            "{out}/r.asc",  # written in this process, from the moment the log is opened
+            "--truth",
+            "{out}/t.jsonl",
+        ),
         "",
         ("--zenoh-listen", "not a zenoh endpoint"),
         "unused",
