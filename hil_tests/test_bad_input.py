@@ -174,6 +174,11 @@ def recording(id: str, name: str, content, *expect: str) -> Case:
     return Case(f"recording-{id}", "fume-agent", ("replay", "{in}", *AGENT_OUTPUTS), content, expect, name)
 
 
+def tvr_csv(id: str, content, *expect: str) -> Case:
+    args = ("tvr", "{in}", "--column", "v", "--out", "{out}/smoothed.csv")
+    return Case(f"tvr-csv-{id}", "fume", args, content, expect, "signal.csv")
+
+
 def bus_spec(id: str, spec: str, *expect: str) -> Case:
     args = ("run", "--bus", spec, "--duration", "1", *AGENT_OUTPUTS)
     return Case(f"bus-spec-{id}", "fume-agent", args, "", (f"bus spec {spec!r}", *expect), names_file=False)
@@ -309,6 +314,22 @@ CASES = [
         _recording_with_truth(b"\xff\xfe\x00" * 30),
         ("truth.jsonl", "not UTF-8"),
         "rec",
+    ),
+    tvr_csv("missing", None, "cannot read"),
+    tvr_csv("empty", "", "no data rows"),
+    tvr_csv("binary", b"\xff\xfe\x00" * 30, "not UTF-8"),
+    tvr_csv("wrong-type", "t,v\n" + "".join(f"{k},1\n" for k in range(9)) + "9,x\n", ":11", "not a number"),
+    tvr_csv("nan", "t,v\n" + "".join(f"{k},1\n" for k in range(9)) + "9,nan\n", ":11", "not finite"),
+    tvr_csv("time-backwards", "t,v\n0,1\n2,1\n1,1\n3,1\n4,1\n5,1\n", ":4", "does not increase"),
+    tvr_csv("unknown-column", "t,w\n0,1\n1,1\n", "v"),
+    Case(
+        "tvr-unknown-signal",
+        "fume",
+        ("tvr", "{in}", "--signal", "CCVS1.Nope", "--out", "{out}/smoothed.csv"),
+        _blf,
+        ("--signal", "Nope"),
+        "run.blf",
+        False,
     ),
     bus_spec("unknown-transport", "carrier-pigeon:1", "unknown transport"),
     bus_spec("bad-group", "udp_multicast:300.1.1.1", "not an IPv4 address"),

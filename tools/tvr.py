@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from fume_agent.tvr import DEFAULT_ALPHA, DEFAULT_EPS, tvr_diff
-from fume_hil.errors import InputError
+from fume_hil.errors import InputError, read_text
 from fume_hil.streams import AtomicTextFile
 
 LOG_SUFFIXES = (".blf", ".asc", ".log", ".mf4", ".trc")
@@ -73,10 +73,7 @@ def _report_progress(iteration: int, change: float) -> None:
 
 
 def _from_csv(path: Path, column: str | None, time_column: str | None) -> tuple[np.ndarray, np.ndarray]:
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except OSError as err:
-        raise InputError(str(path), f"cannot read ({err.strerror})") from None
+    text = read_text(path, "CSV file", encoding="utf-8-sig")
     rows = list(csv.reader(io.StringIO(text)))
     if len(rows) < 2:
         raise InputError(str(path), "no data rows")
