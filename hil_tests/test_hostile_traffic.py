@@ -19,7 +19,7 @@ from fume_hil.bus import open_bus
 from fume_hil.j1939 import frame_id
 from fume_hil.j1939.transport import CM_ABORT, CM_RTS, bam_frames
 from fume_hil.streams import read_jsonl
-from tools.processes import record_afap, running, stop
+from tools.processes import record_afap, running, stop, wait_for_output
 
 CCVS1_STOPPED = bytes([0xFF, 0x00, 0x00, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF])  # 0 km/h
 EEC1_IDLE = bytes([0xFF, 0x7D, 0x7D, 0x00, 0x00, 0xFF, 0xFF, 0xFF])  # 0 % torque, 0 rpm
@@ -65,14 +65,6 @@ def _hostile(t: float, rng: random.Random) -> list[can.Message]:
 
 
 GARBAGE_DATAGRAMS = 5
-
-
-def _wait_until_listening(log: Path, timeout_s: float = 120.0) -> None:
-    """Until the agent says its bus is open (seconds, on a loaded machine: the imports alone)."""
-    deadline = time.monotonic() + timeout_s
-    while "listening on" not in log.read_text():
-        assert time.monotonic() < deadline, log.read_text()
-        time.sleep(0.1)
 
 
 def _send_garbage(spec: str, count: int) -> None:
@@ -170,7 +162,7 @@ def test_a_burst_at_full_bus_load_reaches_the_live_agent_frame_for_frame(bench, 
         burst.append(_hostile(k / 1900, rng)[k % 9] if k % 4 == 3 else good)
     args = ["run", "--bus", bench.bus, "--no-zenoh"]
     with running("fume_agent.cli", args, log=tmp_path / "agent.log") as agent:
-        _wait_until_listening(tmp_path / "agent.log")
+        wait_for_output(tmp_path / "agent.log", "listening on")
         bus = open_bus(bench.bus)
         try:
             started = time.perf_counter()

@@ -10,7 +10,7 @@ import time
 
 from fume_agent.bus_input import recorded_frames
 from fume_hil.streams import read_jsonl
-from tools.processes import AGENT_READY_S, Bench, running, stop, wait_for
+from tools.processes import Bench, running, stop, wait_for, wait_for_output
 
 RUN_S = 8.0
 
@@ -30,7 +30,7 @@ def test_record_a_live_run_then_replay_it_frame_for_frame(bench, tmp_path):
     recorder_args = _recorder(bench, first, "--zenoh-listen", bench.zenoh_endpoint, "--zenoh-connect")
     recorder_args.append(bench.zenoh_endpoint)
     with running("tools.cli", recorder_args, log=tmp_path / "record.log") as recorder:
-        time.sleep(AGENT_READY_S)
+        wait_for_output(tmp_path / "record.log", "(SIGINT to stop)")
         emulator_run = bench.emulator_args(RUN_S, "--seed", "11", "--quiet")
         with running("emulator.cli", emulator_run, log=tmp_path / "emulator.log") as emulator:
             assert wait_for(emulator, RUN_S + 60) == 0, (tmp_path / "emulator.log").read_text()
@@ -47,7 +47,7 @@ def test_record_a_live_run_then_replay_it_frame_for_frame(bench, tmp_path):
 
     other = Bench.private(bench.vehicle_id)
     with running("tools.cli", _recorder(other, second, "--no-zenoh"), tmp_path / "again.log") as again:
-        time.sleep(AGENT_READY_S)
+        wait_for_output(tmp_path / "again.log", "(SIGINT to stop)")
         replay = subprocess.run(
             [sys.executable, "-m", "tools.cli", "replay", str(first), "--bus", other.bus, "--speed", "4"],
             capture_output=True,

@@ -184,3 +184,13 @@ def wait_for(process: subprocess.Popen, timeout_s: float) -> int:
         stop(process)
         raise TimeoutError(f"{process.args[2]} did not finish within {timeout_s:.0f} s")
     return process.returncode
+
+
+def wait_for_output(log: Path, text: str, timeout_s: float = 120.0) -> None:
+    """Until a process started with ``log`` has written ``text`` there: readiness it announces itself
+    (its bus open), where a fixed sleep is too short on a loaded machine (the imports alone take seconds)."""
+    deadline = time.monotonic() + timeout_s
+    while text not in log.read_text(errors="replace"):
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"{log}: no {text!r} within {timeout_s:.0f} s")
+        time.sleep(0.1)
