@@ -27,7 +27,8 @@ def _listening(spec: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    parse_spec(args.bus or default_spec())  # a bad spec fails before any output is opened
+    spec = args.bus or default_spec()
+    parse_spec(spec)  # a bad spec fails before any output is opened
     stop = threading.Event()
 
     def request_stop(signum: int, frame: object) -> None:
@@ -45,7 +46,6 @@ def run(args: argparse.Namespace) -> int:
     gc.collect()
     gc.freeze()
     gc.set_threshold(200_000, 50, 100)
-    spec = args.bus or default_spec()
     frames = LiveFrames(spec, stop, on_open=None if args.quiet else lambda: _listening(spec))
     complete = False
     try:
