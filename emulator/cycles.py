@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fume_hil.errors import InputError
+from fume_hil.errors import InputError, read_text
 
 COLUMNS = ("time_s", "speed_mps", "grade")
 # Headers we read, by the columns that play time, speed and grade: ours, then FASTSim 2's (whose files may
@@ -25,6 +25,7 @@ FORMATS = {
 }
 TACTICAL_PREFIX = "tactical:"
 MAX_GRADE = 0.6  # 31°: steeper than any road a wheeled truck drives
+MAX_SPEED_MPS = 50.0  # 180 km/h: a speed column in km/h or mph read as m/s lands beyond it
 
 
 @dataclass(frozen=True)
@@ -100,10 +101,7 @@ def load_cycle(name_or_path: str) -> DriveCycle:
         return _tactical(name_or_path)
     path = Path(name_or_path)
     if path.suffix.lower() == ".csv":
-        try:
-            text = path.read_text(encoding="utf-8-sig")
-        except OSError as err:
-            raise InputError(str(path), f"cannot read drive cycle ({err.strerror})") from None
+        text = read_text(path, "drive cycle", encoding="utf-8-sig")
         return parse_cycle(text, str(path), path.stem)
     entry = resources.files("drive_cycles").joinpath(f"{name_or_path}.csv")
     if not entry.is_file():
@@ -168,6 +166,11 @@ def parse_cycle(text: str, source: str, name: str) -> DriveCycle:
         t, v, g = values
         if v < 0:
             raise InputError(f"{source}:{line_number}", f"{speed_column} {v} is negative")
+        if v > MAX_SPEED_MPS:
+            raise InputError(
+                f"{source}:{line_number}",
+                f"{speed_column} {v} is beyond {MAX_SPEED_MPS:g} m/s (a heavy truck's governed speed is ~30)",
+            )
         if abs(g) > MAX_GRADE:
             raise InputError(
                 f"{source}:{line_number}", f"{grade_column} {g} is beyond ±{MAX_GRADE} (rise over run)"

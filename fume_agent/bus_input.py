@@ -7,14 +7,14 @@ import io
 import struct
 import threading
 import zlib
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from itertools import islice
 from pathlib import Path
 from typing import BinaryIO
 
 import can
 
-from fume_hil.bus import open_bus
+from fume_hil.bus import Receiver, open_bus
 from fume_hil.errors import InputError
 
 READABLE_SUFFIXES = (".blf", ".asc", ".log", ".csv", ".mf4", ".trc")
@@ -22,15 +22,38 @@ READABLE_SUFFIXES = (".blf", ".asc", ".log", ".csv", ".mf4", ".trc")
 _DAMAGE = (ValueError, EOFError, IndexError, struct.error, zlib.error)
 
 
-def live_frames(spec: str | None, stop: threading.Event, poll_s: float = 0.2) -> Iterator[can.Message | None]:
-    """Frames as they arrive; yields ``None`` when a poll interval passes without one (so the caller can
-    notice a silent bus). The agent only ever reads: it never calls ``send``."""
-    bus = open_bus(spec)
-    try:
-        while not stop.is_set():
-            yield bus.recv(timeout=poll_s)
-    finally:
-        bus.shutdown()
+class LiveFrames:
+    """Frames as they arrive; ``None`` when a poll interval passes without one (so the caller can notice
+    a silent bus) or when what arrived was no frame (counted in ``unreadable``). The agent only ever
+    reads: it never calls ``send``."""
+
+    def __init__(
+        self,
+        spec: str | None,
+        stop: threading.Event,
+        poll_s: float = 0.2,
+        on_open: Callable[[], None] | None = None,
+    ) -> None:
+        """``on_open`` is called once the bus is open: from then on no frame is missed."""
+        self.spec = spec
+        self.stop = stop
+        self.poll_s = poll_s
+        self.on_open = on_open
+        self._receiver: Receiver | None = None
+
+    @property
+    def unreadable(self) -> int:
+        return 0 if self._receiver is None else self._receiver.unreadable
+
+    def __iter__(self) -> Iterator[can.Message | None]:
+        self._receiver = receiver = Receiver(open_bus(self.spec))
+        if self.on_open is not None:
+            self.on_open()
+        try:
+            while not self.stop.is_set():
+                yield receiver.recv(self.poll_s)
+        finally:
+            receiver.bus.shutdown()
 
 
 def recorded_frames(path: Path) -> Iterator[can.Message]:
@@ -42,6 +65,8 @@ def recorded_frames(path: Path) -> Iterator[can.Message]:
         raise InputError(str(path), f"unsupported bus log suffix (readable: {', '.join(READABLE_SUFFIXES)})")
     if not path.is_file():
         raise InputError(str(path), "no such recording")
+    if path.stat().st_size == 0:
+        raise InputError(str(path), "cannot open recording (empty file)")
     if path.suffix.lower() == ".blf":
         try:
             file = path.open("rb")
@@ -109,9 +134,11 @@ def _blf_header(file: BinaryIO) -> float:
     """Reads the file header, leaving ``file`` at the first object; returns the start time the ticks
     count from (s since the epoch, UTC)."""
     head = file.read(_START_TIME_AT + _SYSTEMTIME.size)
-    signature, size = _FILE_HEADER.unpack_from(head)
-    if signature != b"LOGG":
+    if not head.startswith(b"LOGG"):
         raise ValueError("not a BLF file")
+    if len(head) < _START_TIME_AT + _SYSTEMTIME.size:
+        raise ValueError("the file header is cut short")
+    _, size = _FILE_HEADER.unpack_from(head)
     file.seek(size)
     year, month, _, day, hour, minute, second, millisecond = _SYSTEMTIME.unpack_from(head, _START_TIME_AT)
     try:

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from fume_hil import atomic
 from fume_hil.errors import InputError
 from fume_hil.j1939.override import DEFAULT_LOAD_PGN, check_load_pgn
 from fume_hil.realtime import add_realtime_argument, apply_realtime
@@ -173,18 +174,18 @@ def run(args: argparse.Namespace) -> int:
         plant = open_plant(args.plant)
     except ValueError as err:
         raise InputError("--plant", str(err)) from None
-    if scenario is not None:
-        try:
+    try:
+        if scenario is not None:
             scenario.check_plant(plant.parameter_names)
-        except InputError:
-            plant.close()
-            raise
+        session = open_session_from_args(args)  # bad endpoints fail here, before the log is started
+    except InputError:
+        plant.close()
+        raise
     try:
         log = open_log_writer(args.record, background=args.afap) if args.record else None
     except ValueError as err:
         raise InputError("--record", str(err)) from None
     bus = None if args.afap else open_bus(args.bus)
-    session = open_session_from_args(args)
     frames = FrameSink(bus, log)
     truth = TruthSink(
         StreamPublisher(vehicle_id, "truth", session, args.truth),
@@ -201,6 +202,7 @@ def run(args: argparse.Namespace) -> int:
             f"({settings.end_s:.0f} s) → {where}" + (f", scenario {scenario.name}" if scenario else ""),
             file=sys.stderr,
         )
+    complete = False  # a run that fails half-way leaves no log, truth or recording under the final names
     try:
         with plant:
             try:
@@ -215,9 +217,10 @@ def run(args: argparse.Namespace) -> int:
             except EngineNotFound as err:
                 print(f"fume-emulator: {err}", file=sys.stderr)
                 return 1
+        complete = True
     finally:
-        frames.close()
-        truth.close()
+        frames.close(complete)
+        truth.close(complete)
         if advice is not None:
             advice.close()
         if run_info is not None:
@@ -228,7 +231,7 @@ def run(args: argparse.Namespace) -> int:
         print(summary.describe(bus_profile.bitrate), file=sys.stderr)
     if args.summary_json:
         figures = summary.figures(bus_profile.bitrate) | {"safe_release": summary.safe_release}
-        args.summary_json.write_text(json.dumps(figures, indent=1))
+        atomic.write_text(args.summary_json, json.dumps(figures, indent=1))
     return 0 if summary.safe_release is None else 1
 
 

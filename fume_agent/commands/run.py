@@ -5,11 +5,13 @@ from __future__ import annotations
 import argparse
 import gc
 import signal
+import sys
 import threading
 import time
 
-from fume_agent.bus_input import live_frames
+from fume_agent.bus_input import LiveFrames
 from fume_agent.commands._common import AgentRun, add_common_arguments
+from fume_hil.bus import default_spec, parse_spec
 from fume_hil.realtime import add_realtime_argument, apply_realtime
 
 
@@ -22,7 +24,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
+def _listening(spec: str) -> None:
+    print(f"listening on {spec} (listen-only)", file=sys.stderr, flush=True)
+
+
 def run(args: argparse.Namespace) -> int:
+    spec = args.bus or default_spec()
+    parse_spec(spec)  # a bad spec fails before any output is opened
     stop = threading.Event()
 
     def request_stop(signum: int, frame: object) -> None:
@@ -41,8 +49,13 @@ def run(args: argparse.Namespace) -> int:
     gc.collect()
     gc.freeze()
     gc.set_threshold(200_000, 50, 100)
+    frames = LiveFrames(spec, stop, on_open=None if args.quiet else lambda: _listening(spec))
+    complete = False
     try:
-        agent.consume(live_frames(args.bus, stop))
+        agent.consume(frames)
+        complete = True
     finally:
-        agent.close()
+        agent.close(complete)
+    if frames.unreadable and not args.quiet:
+        print(f"bus: {frames.unreadable} messages were no CAN frame (skipped)", file=sys.stderr)
     return 0
