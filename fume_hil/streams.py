@@ -23,6 +23,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
+from fume_hil.errors import InputError
+
 KINDS = ("truth", "estimate", "health", "advice")
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
@@ -105,6 +107,13 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
         "--zenoh-listen", action="append", default=[], metavar="ENDPOINT", help="zenoh endpoint to listen on"
     )
     group.add_argument("--no-zenoh", action="store_true", help="publish nothing on zenoh")
+    group.add_argument(
+        "--zenoh-config",
+        type=Path,
+        metavar="FILE",
+        help="a zenoh JSON5 configuration (e.g. fume_hil/secure_zenoh/: access control and passwords); "
+        "--zenoh-connect/--zenoh-listen replace its endpoints, multicast scouting stays off",
+    )
 
 
 def zenoh_config(listen: list[str] | tuple[str, ...] = (), connect: list[str] | tuple[str, ...] = ()) -> Any:
@@ -119,13 +128,47 @@ def zenoh_config(listen: list[str] | tuple[str, ...] = (), connect: list[str] | 
     return config
 
 
+def load_zenoh_config(path: Path) -> Any:
+    """A zenoh configuration file, with multicast scouting turned off and a relative password
+    dictionary taken as relative to the file (zenoh would read it from the working directory)."""
+    import zenoh
+
+    if not path.is_file():
+        raise InputError(str(path), "no such zenoh configuration")
+    try:
+        config = zenoh.Config.from_file(str(path))
+    except zenoh.ZError as err:
+        raise InputError(str(path), f"not a zenoh configuration ({_one_line(err)})") from None
+    config.insert_json5("scouting/multicast/enabled", "false")
+    dictionary = json.loads(config.get_json("transport/auth/usrpwd/dictionary_file"))
+    if dictionary and not Path(dictionary).is_absolute():
+        absolute = path.resolve().parent / dictionary
+        config.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str(absolute)))
+    return config
+
+
+def _one_line(err: Exception) -> str:
+    """A zenoh error without its source location, on one line (JSON5 errors draw a caret)."""
+    return " ".join(str(err).split(" at /")[0].split())
+
+
 def open_session_from_args(args: argparse.Namespace) -> Any | None:
     if args.no_zenoh:
         return None
     import zenoh
 
-    connect = args.zenoh_connect if args.zenoh_connect is not None else [DEFAULT_ENDPOINT]
-    return zenoh.open(zenoh_config(args.zenoh_listen, connect))
+    if args.zenoh_config is None:
+        connect = args.zenoh_connect if args.zenoh_connect is not None else [DEFAULT_ENDPOINT]
+        return zenoh.open(zenoh_config(args.zenoh_listen, connect))
+    config = load_zenoh_config(args.zenoh_config)
+    if args.zenoh_connect is not None:
+        config.insert_json5("connect/endpoints", json.dumps(args.zenoh_connect))
+    if args.zenoh_listen:
+        config.insert_json5("listen/endpoints", json.dumps(args.zenoh_listen))
+    try:
+        return zenoh.open(config)
+    except zenoh.ZError as err:
+        raise InputError(str(args.zenoh_config), f"zenoh cannot open it ({_one_line(err)})") from None
 
 
 class StreamPublisher:
