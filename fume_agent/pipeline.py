@@ -23,6 +23,7 @@ from fume_agent.decoder import Decoded
 from fume_agent.estimators.grade import SMOOTHING_LAG_S, grade_filter_init, grade_filter_update
 from fume_agent.estimators.mass import (
     JOINT_GRADE_DRIFT,
+    ParameterState,
     PhysicalEstimate,
     parameter_prior,
     physical,
@@ -59,6 +60,9 @@ ACCELEROMETER_WAIT_S = 2.0
 # measure along the direction of travel (mounted pitched, sideways or backwards).
 PLAUSIBLE_G = (0.9 * G, 1.1 * G)
 INCLINOMETER_MIN_S = 10.0  # of pitch comparisons before the inclinometer's offset is used
+# Wheel speed silent this long (its sender lost, or the bus): the signal chain starts again, since TVR
+# bridges only short dropouts; what the filters have learned is kept.
+OUTAGE_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -103,6 +107,19 @@ class Estimate:
     ci95: tuple[float, float] | None = None
 
 
+@dataclass(frozen=True)
+class LearnedState:
+    joint_grade: bool | None
+    filters: dict[FilterKind, tuple[ParameterState, np.ndarray, int]]  # state, drift, changes adopted
+    samples: int
+    accepted: int
+    reference_torque_nm: float | None
+    engine_inertia_kgm2: float
+    friction_points: list[tuple[float, float]]
+    inclinometer: InclinometerOffset
+    orientation: OrientationCheck
+
+
 @dataclass
 class Pipeline:
     emit: Callable[[Estimate], None]
@@ -131,6 +148,9 @@ class Pipeline:
         self._filters: dict[FilterKind, PayloadAwareFilter] = {}
         self.joint_grade: bool | None = None  # decided once the first speed samples are in
         self._stopped_since: float | None = None
+        self._last_speed_t = -math.inf
+        self._resumed = False  # publish what was resumed from at the first group heard
+        self.outages = 0
         self.newest_frame_time = -math.inf
         self.samples = 0
         self.accepted = 0
@@ -140,6 +160,9 @@ class Pipeline:
     def on_group(self, group: Decoded) -> None:
         t = group.timestamp
         self.newest_frame_time = max(self.newest_frame_time, t)
+        if self._resumed:
+            self._resumed = False
+            self._publish_learned(t)
         handler = _HANDLERS.get(group.name)
         if handler is not None:
             handler(self, t, group.values)
@@ -189,8 +212,11 @@ class Pipeline:
         speed = v["WheelBasedVehicleSpeed"]
         if speed is None:
             return
-        if self._speed_t and t <= self._speed_t[-1]:
+        if t <= self._last_speed_t:
             return
+        if t - self._last_speed_t > OUTAGE_S and self._last_speed_t > -math.inf:
+            self._restart_signals()
+        self._last_speed_t = t
         self._speed_t.append(t)
         self._speed_v.append(speed / 3.6)
         self._grade_input.append((t, speed / 3.6, True))
@@ -209,6 +235,17 @@ class Pipeline:
             for mass_filter in self._filters.values():
                 mass_filter.parked()
         self._stopped_since = None
+
+    def _restart_signals(self) -> None:
+        """After an outage: finish what came before it, then differentiate and filter grade afresh."""
+        if self._speed_t:
+            self._differentiate()
+        self._speed_t.clear()
+        self._speed_v.clear()
+        self._tvr = tvr_window_init()
+        self._grade_filter = grade_filter_init()
+        self._stopped_since = None
+        self.outages += 1
 
     def _decide_grade_source(self) -> bool:
         """Accelerometer grade when VDC2 has been heard; else grade jointly with mass. False while
@@ -429,6 +466,43 @@ class Pipeline:
             torque * ratio * self.config.driveline_efficiency
             - self.engine_inertia_kgm2 * ratio * ratio * accel
         )
+
+    # --- learned state, for checkpoints ----------------------------------------------------------
+
+    def learned(self) -> LearnedState:
+        """What the chain has learned about the vehicle, as opposed to the signals in flight."""
+        return LearnedState(
+            joint_grade=self.joint_grade,
+            filters={kind: (f.state, f.drift, f.changes) for kind, f in self._filters.items()},
+            samples=self.samples,
+            accepted=self.accepted,
+            reference_torque_nm=self.reference_torque_nm,
+            engine_inertia_kgm2=self.engine_inertia_kgm2,
+            friction_points=self.friction.points(),
+            inclinometer=self._inclinometer,
+            orientation=self._orientation,
+        )
+
+    def resume(self, learned: LearnedState) -> None:
+        """Carry on from ``learned`` (a pending payload candidate is not kept: the next stop forks one)."""
+        self.joint_grade = learned.joint_grade
+        self._filters = {}
+        for kind, (state, drift, changes) in learned.filters.items():
+            self._filters[kind] = PayloadAwareFilter(kind, state, drift, changes=changes)
+        self.samples, self.accepted = learned.samples, learned.accepted
+        self.reference_torque_nm = learned.reference_torque_nm
+        self.engine_inertia_kgm2 = learned.engine_inertia_kgm2
+        for rpm, pct in learned.friction_points:
+            self.friction.add(rpm, pct)
+        self._inclinometer = learned.inclinometer
+        self._orientation = learned.orientation
+        self._resumed = bool(self._filters)
+
+    def _publish_learned(self, t: float) -> None:
+        """The resumed mass and resistance, before the signal chain has produced its first sample."""
+        estimate = physical(self._filters[self.primary_filter].state, self.config.wheel_rotating_mass_kg)
+        offset, offset_sigma = (0.0, 0.0) if self.joint_grade else self._accelerometer_offset(estimate)
+        self._emit_parameters(t, estimate, offset, offset_sigma)
 
     def finish(self) -> None:
         """Process speed samples still waiting for a TVR batch (end of a recording)."""

@@ -84,6 +84,10 @@ class FrictionCurve:
         self._pct.append(pct)
         self._stale = True
 
+    def points(self) -> list[tuple[float, float]]:
+        """The (rpm, percent) pairs the curve is fitted to, oldest first."""
+        return list(zip(self._rpm, self._pct, strict=True))
+
     def at(self, rpm: float) -> float:
         """Friction at ``rpm``; the mean of what was reported until the fit has enough spread."""
         if self._stale:

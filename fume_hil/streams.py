@@ -245,6 +245,11 @@ class StreamCollector:
         with self._lock:
             return list(self._samples[(kind, name)])
 
+    def names(self, kind: str) -> list[str]:
+        """The stream names of ``kind`` heard so far."""
+        with self._lock:
+            return sorted(name for (k, name), samples in self._samples.items() if k == kind and samples)
+
     def close(self) -> None:
         self._subscriber.undeclare()
 

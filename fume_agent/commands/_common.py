@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Iterable
 from dataclasses import replace
@@ -10,6 +11,8 @@ from pathlib import Path
 
 import can
 
+from fume_agent import checkpoint
+from fume_agent.checkpoint import CheckpointWriter
 from fume_agent.decoder import J1939Decoder
 from fume_agent.economy.monitor import WANTED_GROUPS as ECONOMY_GROUPS
 from fume_agent.economy.monitor import EconomyMonitor
@@ -18,6 +21,7 @@ from fume_agent.health import HealthConfig, HealthMonitor, merge_wanted
 from fume_agent.installations import installation
 from fume_agent.outputs import AdviceSink, EstimateSink, HealthSink
 from fume_agent.pipeline import WANTED_GROUPS, Estimate, Pipeline
+from fume_agent.sources import SourceWatch
 from fume_hil.j1939.ids import PGN_DM1
 from fume_hil.streams import StreamPublisher, add_zenoh_arguments, open_session_from_args
 from fume_hil.viz import RerunLog, add_rerun_arguments
@@ -40,6 +44,12 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
         "--no-accelerometer",
         action="store_true",
         help="ignore VDC2 and estimate grade jointly with mass (automatic when no VDC2 is heard)",
+    )
+    parser.add_argument(
+        "--checkpoint",
+        type=Path,
+        metavar="FILE",
+        help="resume from what FILE says was learned (if it exists) and keep it up to date, once a second",
     )
     parser.add_argument("--quiet", action="store_true")
     add_zenoh_arguments(parser)
@@ -66,6 +76,8 @@ class AgentRun:
             config = replace(config, speed_batch=1)
         if args.vehicle_id is None:
             args.vehicle_id = args.vehicle
+        # Read before any output is opened, so a bad checkpoint leaves nothing behind.
+        learned = None if args.checkpoint is None else checkpoint.load(args.checkpoint, args.vehicle)
         self.session = open_session_from_args(args)
         self._own_rerun = rerun is None
         if rerun is None:
@@ -88,26 +100,56 @@ class AgentRun:
         self.decoder = J1939Decoder(wanted=merge_wanted(WANTED_GROUPS, ECONOMY_GROUPS, HEALTH_GROUPS))
         self.decoder.raw_handlers[PGN_DM1] = self.health.on_dm1
         self.pipeline = Pipeline(self._emit, config)
+        self.sources = SourceWatch(self._source_changed)
         self.quiet = args.quiet
+        self.vehicle = args.vehicle
+        self.checkpoints: CheckpointWriter | None = None
+        self._checkpoint_t = -math.inf
+        if learned is not None:
+            self.pipeline.resume(learned)
+            if not self.quiet:
+                print(f"resumed from {args.checkpoint}", file=sys.stderr)
+        if args.checkpoint is not None:
+            self.checkpoints = CheckpointWriter(args.checkpoint)
 
     def _emit(self, estimate: Estimate) -> None:
         self.sink(estimate)
         self.economy.on_estimate(estimate)
         self.health.on_estimate(estimate)
 
+    def _source_changed(self, name: str, value: float, t: float, extra: dict[str, object]) -> None:
+        self.health_sink(name, value, t, extra)
+        if not self.quiet:
+            state = "lost" if value else "heard again"
+            print(f"{name} {state} after {extra['silent_s']} s of silence", file=sys.stderr)
+
     def consume(self, frames: Iterable[can.Message | None]) -> None:
+        """``None`` in ``frames``: the bus had nothing to read (live), a moment to look for silent sources."""
         decoder, pipeline, economy, health = self.decoder, self.pipeline, self.economy, self.health
+        sources = self.sources
         for frame in frames:
             if frame is None:
+                sources.on_idle()
                 continue
+            sources.on_frame(frame)
             group = decoder.feed(frame)
             if group is not None:
                 pipeline.on_group(group)
                 economy.on_group(group)
                 health.on_group(group)
+            if self.checkpoints is not None and frame.timestamp - self._checkpoint_t >= checkpoint.INTERVAL_S:
+                self._checkpoint_t = frame.timestamp
+                self._save_checkpoint()
+
+    def _save_checkpoint(self) -> None:
+        if self.checkpoints is not None and self.pipeline.joint_grade is not None:
+            self.checkpoints.submit(checkpoint.to_json(self.pipeline.learned(), self.vehicle))
 
     def close(self) -> None:
         self.pipeline.finish()
+        if self.checkpoints is not None:
+            self._save_checkpoint()
+            self.checkpoints.close()
         self.trip = self.economy.finish()
         self.advice.summary(self.trip, self.economy.last_t)
         self.advice.close()
@@ -144,4 +186,5 @@ class AgentRun:
             lines.append(f"{line}; grade from {grade_source}")
         lines.append(f"advice given {self.advice.count}; {self.trip.describe()}")
         lines.append(self.health.describe())
+        lines.append(self.sources.describe())
         return "\n".join(lines)

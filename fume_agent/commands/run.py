@@ -10,6 +10,7 @@ import time
 
 from fume_agent.bus_input import live_frames
 from fume_agent.commands._common import AgentRun, add_common_arguments
+from fume_agent.sources import CHECK_INTERVAL_S
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -39,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
     gc.freeze()
     gc.set_threshold(200_000, 50, 100)
     try:
-        agent.consume(live_frames(args.bus, stop))
+        agent.consume(live_frames(args.bus, stop, poll_s=CHECK_INTERVAL_S))
     finally:
         agent.close()
     return 0

@@ -1,0 +1,179 @@
+"""Checkpoints of what the agent has learned (``fume-agent run --checkpoint FILE``), so that an agent
+killed and started again knows the vehicle's mass at once instead of learning it from scratch.
+
+The file is JSON (plain numbers, nothing executable: a checkpoint from elsewhere is data, not code),
+written by a background thread under a temporary name, flushed to disk and renamed over the old one,
+so a crash at any instant leaves either the previous checkpoint or the new one, never a torn file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import threading
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fume_agent.estimators.mass import ParameterState
+from fume_agent.estimators.offset import InclinometerOffset, OrientationCheck
+from fume_agent.estimators.payload import FILTER_KINDS
+from fume_agent.pipeline import LearnedState
+from fume_hil.errors import InputError
+
+FORMAT = "fume-agent-checkpoint"
+VERSION = 1
+INTERVAL_S = 1.0  # of frame time between checkpoints
+
+
+def to_json(learned: LearnedState, vehicle: str) -> dict[str, Any]:
+    filters = {
+        kind: {
+            "theta": state.theta.tolist(),
+            "covariance": state.covariance.tolist(),
+            "noise_var": state.noise_var,
+            "accepted": state.accepted,
+            "log_likelihood": state.log_likelihood,
+            "drift": drift.tolist(),
+            "changes": changes,
+        }
+        for kind, (state, drift, changes) in learned.filters.items()
+    }
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "vehicle": vehicle,
+        "joint_grade": learned.joint_grade,
+        "filters": filters,
+        "samples": learned.samples,
+        "accepted": learned.accepted,
+        "reference_torque_nm": learned.reference_torque_nm,
+        "engine_inertia_kgm2": learned.engine_inertia_kgm2,
+        "friction_points": learned.friction_points,
+        "inclinometer": asdict(learned.inclinometer),
+        "orientation": asdict(learned.orientation),
+    }
+
+
+def from_json(body: Any, vehicle: str, where: str) -> LearnedState:
+    """The learned state in a checkpoint; InputError naming ``where`` and the field when it is not one
+    for this installation."""
+    if not isinstance(body, dict) or body.get("format") != FORMAT:
+        raise InputError(where, f"not a {FORMAT} file")
+    if body.get("version") != VERSION:
+        raise InputError(where, f"version {body.get('version')!r}, this agent reads version {VERSION}")
+    if body.get("vehicle") != vehicle:
+        raise InputError(where, f"vehicle: checkpoint is for {body.get('vehicle')!r}, not {vehicle!r}")
+    field = "filters"
+    try:
+        filters = {}
+        for kind, entry in body["filters"].items():
+            field = f"filters.{kind}"
+            if kind not in FILTER_KINDS:
+                raise ValueError(f"unknown filter kind {kind!r}")
+            theta = _finite(entry["theta"], (5,))
+            state = ParameterState(
+                theta,
+                _finite(entry["covariance"], (5, 5)),
+                float(entry["noise_var"]),
+                int(entry["accepted"]),
+                float(entry["log_likelihood"]),
+            )
+            filters[kind] = (state, _finite(entry["drift"], (5,)), int(entry["changes"]))
+        field = "state"
+        joint_grade = body["joint_grade"]
+        if joint_grade not in (True, False, None) or (joint_grade is None) != (not filters):
+            raise ValueError("joint_grade and filters disagree")
+        torque = body["reference_torque_nm"]
+        return LearnedState(
+            joint_grade=joint_grade,
+            filters=filters,
+            samples=int(body["samples"]),
+            accepted=int(body["accepted"]),
+            reference_torque_nm=None if torque is None else float(torque),
+            engine_inertia_kgm2=float(body["engine_inertia_kgm2"]),
+            friction_points=[(float(rpm), float(pct)) for rpm, pct in body["friction_points"]],
+            inclinometer=InclinometerOffset(**body["inclinometer"]),
+            orientation=OrientationCheck(**body["orientation"]),
+        )
+    except (KeyError, TypeError, ValueError) as err:
+        raise InputError(where, f"{field}: missing or malformed ({err!s})") from None
+
+
+def _finite(values: Any, shape: tuple[int, ...]) -> np.ndarray:
+    array = np.asarray(values, dtype=float)
+    if array.shape != shape or not np.all(np.isfinite(array)):
+        raise ValueError(f"expected {shape} finite numbers")
+    return array
+
+
+def load(path: Path, vehicle: str) -> LearnedState | None:
+    """The checkpoint at ``path``; None when there is none yet (a first start)."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return None
+    except OSError as err:
+        raise InputError(str(path), f"cannot read checkpoint ({err})") from None
+    try:
+        body = json.loads(text)
+    except ValueError as err:
+        raise InputError(str(path), f"not JSON ({err})") from None
+    return from_json(body, vehicle, str(path))
+
+
+def write_atomically(path: Path, body: dict[str, Any]) -> None:
+    partial = path.with_name(path.name + ".part")
+    try:
+        with partial.open("w", encoding="utf-8") as file:
+            json.dump(body, file, separators=(",", ":"))
+            file.flush()
+            os.fsync(file.fileno())
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        raise
+    partial.replace(path)
+    directory = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(directory)  # the rename itself must survive a power cut, not only the data
+    finally:
+        os.close(directory)
+
+
+class CheckpointWriter:
+    """Writes the newest submitted checkpoint in a thread of its own, so the live loop never waits on
+    the disk; a checkpoint submitted while one is being written replaces any still waiting."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.written = 0
+        self._pending: dict[str, Any] | None = None
+        self._wake = threading.Condition()
+        self._closing = False
+        self._thread = threading.Thread(target=self._run, name="checkpoint", daemon=True)
+        self._thread.start()
+
+    def submit(self, body: dict[str, Any]) -> None:
+        with self._wake:
+            self._pending = body
+            self._wake.notify()
+
+    def _run(self) -> None:
+        while True:
+            with self._wake:
+                while self._pending is None and not self._closing:
+                    self._wake.wait()
+                body, self._pending = self._pending, None
+                if body is None:
+                    return
+            write_atomically(self.path, body)
+            self.written += 1
+
+    def close(self) -> None:
+        """Writes what is pending, then stops."""
+        with self._wake:
+            self._closing = True
+            self._wake.notify()
+        self._thread.join()
