@@ -85,6 +85,12 @@ class AtomicTextFile:
     def write_line(self, line: str) -> None:
         self._file.write(line + "\n")
 
+    def flush(self) -> None:
+        """Hands what is buffered to the OS: a process killed later loses none of it (under the
+        temporary name)."""
+        if not self._file.closed:
+            self._file.flush()
+
     def close(self) -> None:
         if self._file.closed:
             return

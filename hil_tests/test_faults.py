@@ -1,12 +1,16 @@
 """Faults survived, live on udp_multicast with real processes: the emulator killed with SIGKILL mid-run
-and started again, then the agent killed with SIGKILL and started again from its checkpoint."""
+and started again, then the agent killed with SIGKILL and started again from its checkpoint; the
+recorder killed with SIGKILL."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import signal
 import time
 
+from fume_agent.bus_input import recorded_frames
+from fume_hil.errors import InputError
 from fume_hil.streams import Sample, StreamCollector
 from tools.processes import AGENT_READY_S, running, spawn, stop
 
@@ -15,6 +19,7 @@ CYCLE = "vecto_regional"
 LEARN_S = 10.0  # of valid excitation before the emulator is killed: the mass has moved off the prior
 MASS_KEPT_PCT = 1.0  # the mass after a restart against the one before the kill
 MASS_AGAIN_S = 5.0  # from the agent's restart to its first mass estimate
+RECORD_S = 5.0  # of the emulator's run before the recorder is killed
 
 
 def _after(samples: list[Sample], t_wall: float) -> list[Sample]:
@@ -116,3 +121,48 @@ def test_emulator_then_agent_killed_mid_run(bench, hub, tmp_path):
     log = (tmp_path / "agent-2.log").read_text()
     assert agent.returncode == 0, log
     assert _before(hub.samples("estimate", "mass_kg"), killed_at)  # the first agent did publish
+
+
+def _readable_frames(log) -> list:
+    """The frames of a log cut short, up to where it stops being readable."""
+    frames = []
+    with contextlib.suppress(InputError):
+        for frame in recorded_frames(log):
+            frames.append(frame)
+    return frames
+
+
+def test_recorder_killed_leaves_its_files_readable_to_the_last_second(bench, tmp_path):
+    folder = tmp_path / "recording"
+    recorder_args = ["record", "--out", str(folder), "--bus", bench.bus, "--vehicle-id", bench.vehicle_id]
+    recorder_args += ["--zenoh-listen", bench.zenoh_endpoint, "--zenoh-connect", bench.zenoh_endpoint]
+    recorder = spawn("tools.cli", recorder_args, log=tmp_path / "record.log")
+    try:
+        _wait((folder / "bus.part.blf").exists, 30, "the recorder to start")
+        emulator_run = bench.emulator_args(30.0, "--quiet")
+        with running("emulator.cli", emulator_run, log=tmp_path / "emulator.log"):
+            started_at = time.time()
+            time.sleep(RECORD_S)
+            killed_at = _sigkill(recorder)
+    finally:
+        stop(recorder)
+    frames = _readable_frames(folder / "bus.part.blf")
+    lines = (folder / "truth.jsonl.part").read_text().splitlines()
+    truth = []
+    for number, line in enumerate(lines, 1):
+        try:
+            truth.append(Sample.from_json(line))
+        except ValueError:
+            assert number == len(lines), f"line {number} of {len(lines)} torn"  # only the last may be
+    figures = {
+        "frames readable": len(frames),
+        "bus log ends before the kill (s)": round(killed_at - frames[-1].timestamp, 3),
+        "truth samples readable": len(truth),
+        "truth ends before the kill (s)": round(killed_at - truth[-1].t_wall, 3),
+    }
+    print(figures)
+    # The frames carry their absolute receive times (the start time is in the header already).
+    assert started_at - 1.0 <= frames[0].timestamp <= started_at + 2.0
+    assert 0.0 <= figures["bus log ends before the kill (s)"] <= 1.0
+    assert 0.0 <= figures["truth ends before the kill (s)"] <= 1.0
+    assert not (folder / "bus.blf").exists()  # nothing under a final name

@@ -4,6 +4,9 @@ reports them, bus, start and end, versions).
 
 Every file is written under a temporary name and renamed into place when the recording stops (at
 ``--duration``, SIGINT or SIGTERM), so a folder never holds a half-written file under its final name.
+What is buffered goes to the files every FLUSH_INTERVAL_S: a recorder killed outright (SIGKILL, power)
+leaves ``bus.part.<format>`` and ``*.jsonl.part`` readable up to the last second (MF4 excepted: asammdf
+writes its file at the end).
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ METADATA = "metadata.json"
 RUN_INFO_KEY = "fume/{vehicle}/run_info"  # the emulator's queryable: its vehicle, cycle, seed, ...
 RUN_INFO_RETRY_S = 1.0
 VERSIONED = ("python-can", "cantools", "eclipse-zenoh", "rerun-sdk", "fume-hil")
+FLUSH_INTERVAL_S = 0.5
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -101,10 +105,29 @@ class _Streams:
             self.counts[kind] += 1
             self.vehicles.add(parts[1])
 
+    def flush(self) -> None:
+        with self._lock:
+            for file in self._files.values():
+                file.flush()
+
     def close(self) -> None:
         with self._lock:
             for file in self._files.values():
                 file.close()
+
+
+def _flush_log(writer: can.io.generic.MessageWriter) -> None:
+    """Puts what the bus log writer holds into its file."""
+    if isinstance(writer, can.BLFWriter):
+        # python-can writes a BLF container only once 128 KiB are buffered, and the file header (with the
+        # start time the frames' ticks count from) only at stop: write both now, as stop would.
+        writer._flush()
+        end = writer.file.tell()
+        writer.file.seek(0)
+        writer._write_header(end)
+        writer.file.seek(end)
+    if isinstance(writer, can.io.generic.FileIOMessageWriter):
+        writer.file.flush()
 
 
 class _RunInfo:
@@ -178,13 +201,18 @@ def run(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(f"recording {spec} into {args.out}/ (SIGINT to stop)", file=sys.stderr, flush=True)
         deadline = None if args.duration is None else time.monotonic() + args.duration
+        flushed_at = time.monotonic()
         try:
             while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
                 run_info.poll()
-                frame = bus.recv(timeout=0.2)
+                frame = bus.recv(timeout=0.1)
                 if frame is not None:
                     writer.on_message_received(frame)
                     frames += 1
+                if time.monotonic() - flushed_at >= FLUSH_INTERVAL_S:
+                    flushed_at = time.monotonic()
+                    _flush_log(writer)
+                    streams.flush()
         finally:
             writer.stop()
             partial.replace(log_path)
