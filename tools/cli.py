@@ -6,14 +6,14 @@ import argparse
 import sys
 
 from fume_hil.errors import InputError
-from tools import dashboard, demo, record, replay, tvr
+from tools import dashboard, demo, lose_frames, record, replay, tvr
 from tools.accept import command as accept
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="fume", description=__doc__)
     subparsers = parser.add_subparsers(dest="command", required=True)
-    for command in (demo, tvr, record, replay, dashboard, accept):
+    for command in (demo, tvr, record, replay, dashboard, lose_frames, accept):
         command.add_parser(subparsers)
     args = parser.parse_args(argv)
     try:
