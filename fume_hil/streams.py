@@ -17,7 +17,7 @@ import json
 import math
 import threading
 import time
-from collections import defaultdict
+from collections import Counter, defaultdict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -221,16 +221,52 @@ class StreamPublisher:
             self._file.close()
 
 
+class SequenceGaps:
+    """Counts what each stream lost on the way, from its sequence numbers: a sample whose ``seq`` runs
+    ahead of the one expected means the samples between never arrived; one that goes back means the
+    publisher started again (its count restarts at 0) or a sample came twice or late."""
+
+    def __init__(self) -> None:
+        self._expected: dict[str, int] = {}
+        self.missing: Counter[str] = Counter()  # samples lost, per stream
+        self.gaps: Counter[str] = Counter()  # runs of lost samples, per stream
+        self.restarts: Counter[str] = Counter()  # the sequence went back, per stream
+
+    def observe(self, stream: str, seq: int) -> None:
+        expected = self._expected.get(stream)
+        if expected is not None and seq > expected:
+            self.missing[stream] += seq - expected
+            self.gaps[stream] += 1
+        elif expected is not None and seq < expected:
+            self.restarts[stream] += 1
+        self._expected[stream] = seq + 1
+
+    def report(self) -> dict[str, Any]:
+        return {
+            "missing_samples": sum(self.missing.values()),
+            "gaps": sum(self.gaps.values()),
+            "sequence_restarts": sum(self.restarts.values()),
+            "missing_by_stream": dict(sorted(self.missing.items())),
+        }
+
+
 class StreamCollector:
-    """Subscribes to ``fume/<vehicle>/**`` and keeps every sample, by kind and name (tests, the demo)."""
+    """Subscribes to ``fume/<vehicle>/**`` and keeps every sample, by kind and name (tests, the demo),
+    counting the gaps in each stream's sequence; ``gaps`` may be carried over from an earlier collector
+    (the same streams heard through a new session)."""
 
     def __init__(
-        self, session: Any, vehicle_id: str = "*", on_sample: Callable[[str, Sample], None] | None = None
+        self,
+        session: Any,
+        vehicle_id: str = "*",
+        on_sample: Callable[[str, Sample], None] | None = None,
+        gaps: SequenceGaps | None = None,
     ):
         self._lock = threading.Lock()
         self._samples: defaultdict[tuple[str, str], list[Sample]] = defaultdict(list)
         self._on_sample = on_sample
         self.malformed = 0
+        self.gaps = gaps if gaps is not None else SequenceGaps()
         self._subscriber = session.declare_subscriber(f"fume/{vehicle_id}/**", self._receive)
 
     def _receive(self, zsample: Any) -> None:
@@ -244,6 +280,7 @@ class StreamCollector:
             return
         with self._lock:
             self._samples[(kind, sample.name)].append(sample)
+            self.gaps.observe(f"{parts[1] if len(parts) > 1 else ''}/{kind}/{sample.name}", sample.seq)
         if self._on_sample is not None:
             self._on_sample(kind, sample)
 

@@ -29,7 +29,13 @@ from typing import Any
 import can
 
 from fume_hil.errors import InputError
-from fume_hil.streams import AtomicTextFile, Sample, add_zenoh_arguments, open_session_from_args
+from fume_hil.streams import (
+    AtomicTextFile,
+    Sample,
+    SequenceGaps,
+    add_zenoh_arguments,
+    open_session_from_args,
+)
 
 FORMATS = ("blf", "asc", "log", "mf4")
 STREAM_FILES = {
@@ -84,6 +90,7 @@ class _Streams:
         self.counts: Counter[str] = Counter()
         self.vehicles: set[str] = set()
         self.malformed = 0
+        self.gaps = SequenceGaps()
 
     def receive(self, zsample: Any) -> None:
         parts = str(zsample.key_expr).split("/")
@@ -92,12 +99,13 @@ class _Streams:
         if kind not in STREAM_FILES:
             return  # run_info replies and anything else under fume/<vehicle>/ are not streams
         try:
-            Sample.from_json(line)
+            sample = Sample.from_json(line)
         except (ValueError, KeyError, TypeError):
             with self._lock:
                 self.malformed += 1
             return
         with self._lock:
+            self.gaps.observe(f"{parts[1]}/{kind}/{sample.name}", sample.seq)
             file = self._files.get(kind)
             if file is None:
                 file = self._files[kind] = AtomicTextFile(self._folder / STREAM_FILES[kind])
@@ -233,6 +241,7 @@ def run(args: argparse.Namespace) -> int:
         "frames": frames,
         "streams": {STREAM_FILES[kind]: count for kind, count in sorted(streams.counts.items())},
         "malformed_samples": streams.malformed,
+        "stream_gaps": streams.gaps.report(),  # samples lost on the way, counted by sequence number
         "started": datetime.datetime.fromtimestamp(started, datetime.UTC).isoformat(),
         "started_unix": started,
         "duration_s": round(ended - started, 3),
@@ -244,5 +253,10 @@ def run(args: argparse.Namespace) -> int:
     if not args.quiet:
         counts = ", ".join(f"{count} {name}" for name, count in metadata["streams"].items()) or "no streams"
         took = ended - started
-        print(f"recorded {frames} frames into {log_path} in {took:.1f} s; {counts}", file=sys.stderr)
+        lost = metadata["stream_gaps"]
+        print(
+            f"recorded {frames} frames into {log_path} in {took:.1f} s; {counts}; "
+            f"{lost['missing_samples']} samples missing in {lost['gaps']} gaps",
+            file=sys.stderr,
+        )
     return 0
