@@ -29,16 +29,23 @@ PERIOD_SMOOTHING = 0.1
 GAP_PERIODS = 4.0
 MIN_PERIOD_S = 0.002
 MAX_GROUPS = 2048  # identifiers tracked; the rest are counted (a flood of made-up ones stays bounded)
+PERIOD_REFRESH_S = 1.0  # a source's fastest period is looked for again this often (periods drift slowly)
 
 Report = Callable[[str, float, float, dict[str, Any]], None]
 
 
 @dataclass
 class _Source:
-    groups: dict[int, tuple[float, float]] = field(default_factory=dict)  # id → (last time, period)
+    groups: dict[int, list[float]] = field(default_factory=dict)  # id → [last time, period]
     last_t: float = -math.inf
+    period: float = math.nan  # of its fastest group
+    period_t: float = -math.inf  # when that was last looked for
     lost: bool = False
     losses: int = 0
+
+    def refresh_period(self, t: float) -> None:
+        self.period = min((p for _, p in self.groups.values() if p == p), default=math.nan)
+        self.period_t = t
 
 
 class SourceWatch:
@@ -60,26 +67,30 @@ class SourceWatch:
         if source is None:
             source = self._sources[address] = _Source()
         key = frame.arbitration_id & 0x03FFFFFF
-        known = source.groups.get(key)
-        if known is None:
+        group = source.groups.get(key)
+        if group is None:
             if self.tracked >= MAX_GROUPS:
                 self.untracked += 1
             else:
                 self.tracked += 1
-                source.groups[key] = (t, math.nan)
+                source.groups[key] = [t, math.nan]
         else:
-            last, period = known
+            last, period = group
             interval = t - last
             if interval >= MIN_PERIOD_S:
-                if math.isnan(period):
-                    period = interval
+                if period != period:  # NaN: the first interval
+                    group[1] = interval
                 elif interval < GAP_PERIODS * period:
-                    period += PERIOD_SMOOTHING * (interval - period)
-            source.groups[key] = (max(t, last), period)
+                    group[1] = period + PERIOD_SMOOTHING * (interval - period)
+            if t > last:
+                group[0] = t
+        if source.period != source.period or t - source.period_t >= PERIOD_REFRESH_S:
+            source.refresh_period(t)
         if source.lost:
             source.lost = False
             self._report(f"source/{address:02x}", 0.0, t, {"silent_s": round(t - source.last_t, 4)})
-        source.last_t = max(source.last_t, t)
+        if t > source.last_t:
+            source.last_t = t
         if t > self._newest_t:
             self._newest_t = t
             self._newest_read = time.monotonic()
@@ -97,7 +108,7 @@ class SourceWatch:
         for address, source in self._sources.items():
             if source.lost:
                 continue
-            period = min((p for _, p in source.groups.values() if p == p), default=math.nan)
+            period = source.period
             silent = now - source.last_t
             if silent > LOST_AFTER_PERIODS * period:  # False while no period is known (NaN)
                 source.lost = True
