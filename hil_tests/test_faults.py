@@ -19,7 +19,7 @@ CYCLE = "vecto_regional"
 LEARN_S = 10.0  # of valid excitation before the emulator is killed: the mass has moved off the prior
 MASS_KEPT_PCT = 1.0  # the mass after a restart against the one before the kill
 MASS_AGAIN_S = 5.0  # from the agent's restart to its first mass estimate
-RECORD_S = 5.0  # of the emulator's run before the recorder is killed
+RECORD_S = 3.0  # of the emulator's truth and frames recorded before the recorder is killed
 
 
 def _after(samples: list[Sample], t_wall: float) -> list[Sample]:
@@ -142,6 +142,8 @@ def test_recorder_killed_leaves_its_files_readable_to_the_last_second(bench, tmp
         emulator_run = bench.emulator_args(30.0, "--quiet")
         with running("emulator.cli", emulator_run, log=tmp_path / "emulator.log"):
             started_at = time.time()
+            # Killed once both the frames and the truth have been flowing a while.
+            _wait((folder / "truth.jsonl.part").exists, 60, "the first truth sample")
             time.sleep(RECORD_S)
             killed_at = _sigkill(recorder)
     finally:
@@ -162,7 +164,7 @@ def test_recorder_killed_leaves_its_files_readable_to_the_last_second(bench, tmp
     }
     print(figures)
     # The frames carry their absolute receive times (the start time is in the header already).
-    assert started_at - 1.0 <= frames[0].timestamp <= started_at + 2.0
+    assert started_at <= frames[0].timestamp < frames[-1].timestamp <= killed_at
     assert 0.0 <= figures["bus log ends before the kill (s)"] <= 1.0
     assert 0.0 <= figures["truth ends before the kill (s)"] <= 1.0
     assert not (folder / "bus.blf").exists()  # nothing under a final name
