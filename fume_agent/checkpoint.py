@@ -82,6 +82,9 @@ def from_json(body: Any, vehicle: str, where: str) -> LearnedState:
                 float(entry["log_likelihood"]),
             )
             filters[kind] = (state, _finite(entry["drift"], (5,)), int(entry["changes"]))
+        field = "filters"
+        if filters and set(filters) != set(FILTER_KINDS):
+            raise ValueError(f"expected one of each of {', '.join(FILTER_KINDS)}")
         field = "state"
         joint_grade = body["joint_grade"]
         if joint_grade not in (True, False, None) or (joint_grade is None) != (not filters):

@@ -168,7 +168,7 @@ class AgentRun:
         lines = [
             f"frames {counts.get('frames', 0)}, decoded {counts.get('decoded', 0)}, "
             f"malformed {self.decoder.malformed()}, samples {self.pipeline.samples} "
-            f"(accepted for mass {self.pipeline.accepted})",
+            f"(accepted for mass {self.pipeline.accepted}), wheel-speed outages {self.pipeline.outages}",
             "counters: " + ", ".join(f"{k}={v}" for k, v in counts.items()),
         ]
         if "mass_kg" in latest:

@@ -80,6 +80,8 @@ def _corrupt(body: dict, how: str) -> dict:
         body["filters"]["rls"]["covariance"] = [[1.0]]
     elif how == "missing":
         del body["accepted"]
+    elif how == "one filter":
+        del body["filters"]["rls"]
     elif how == "version":
         body["version"] = 99
     return body
@@ -92,6 +94,7 @@ def _corrupt(body: dict, how: str) -> dict:
         ("nan", "filters.kalman: missing or malformed"),
         ("shape", "filters.rls: missing or malformed"),
         ("missing", "state: missing or malformed ('accepted')"),
+        ("one filter", "filters: missing or malformed (expected one of each of kalman, rls)"),
         ("version", "version 99"),
     ],
 )
