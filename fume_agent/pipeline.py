@@ -60,9 +60,10 @@ ACCELEROMETER_WAIT_S = 2.0
 # measure along the direction of travel (mounted pitched, sideways or backwards).
 PLAUSIBLE_G = (0.9 * G, 1.1 * G)
 INCLINOMETER_MIN_S = 10.0  # of pitch comparisons before the inclinometer's offset is used
-# Wheel speed silent this long (its sender lost, or the bus): the signal chain starts again, since TVR
-# bridges only short dropouts; what the filters have learned is kept.
-OUTAGE_S = 1.0
+# Wheel speed silent this long (its sender lost or restarted): the signal chain starts again, since TVR
+# bridges only short dropouts; what the filters have learned is kept. Longer than a loaded machine's
+# hiccups, which TVR bridges well enough.
+OUTAGE_S = 3.0
 
 
 @dataclass(frozen=True)

@@ -145,7 +145,11 @@ def _run(phi, accel, valid, state: ParameterState, time_update) -> tuple[np.ndar
             innovation_var = MEASUREMENT_VAR + x @ px
             gain = px / innovation_var
             theta += gain * error
-            p -= np.outer(gain, px)
+            # Joseph's form of P − K·xᵀP: the same in exact arithmetic, but it keeps P positive
+            # definite in floating point, where the short form let RLS's P go indefinite after hours
+            # (a negative innovation variance, found by the 4-hour soak).
+            keep = np.eye(theta.size) - np.outer(gain, x)
+            p = keep @ p @ keep.T + MEASUREMENT_VAR * np.outer(gain, gain)
             # Scored against the residual level actually seen, so that a noisier truck than
             # MEASUREMENT_VAR assumes does not make small differences between filters look decisive.
             spread = innovation_var * max(noise_var / MEASUREMENT_VAR, 1.0)

@@ -171,14 +171,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--live-minutes", type=float, default=30.0)
     parser.add_argument("--only", choices=("afap", "live"))
     parser.add_argument("--json", type=Path, help="also write the figures here")
+    parser.add_argument("--keep", type=Path, help="work in this folder and leave the logs there")
     args = parser.parse_args(argv)
     results: dict[str, dict[str, dict[str, float]]] = {}
-    with tempfile.TemporaryDirectory(prefix="fume-soak-") as folder:
+    with tempfile.TemporaryDirectory(prefix="fume-soak-") as scratch:
+        folder = args.keep or Path(scratch)
+        folder.mkdir(parents=True, exist_ok=True)
         if args.only in (None, "afap"):
-            results["afap"] = afap(args.afap_hours, Path(folder))
+            results["afap"] = afap(args.afap_hours, folder)
             _print(f"{args.afap_hours:g} simulated hours, --afap then replay", results["afap"])
         if args.only in (None, "live"):
-            results["live"] = live(args.live_minutes, Path(folder))
+            results["live"] = live(args.live_minutes, folder)
             _print(f"{args.live_minutes:g} min live", results["live"])
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
