@@ -18,7 +18,7 @@ import math
 import re
 import threading
 import time
-from collections import defaultdict
+from collections import Counter, defaultdict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -91,6 +91,13 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
         "--zenoh-listen", action="append", default=[], metavar="ENDPOINT", help="zenoh endpoint to listen on"
     )
     group.add_argument("--no-zenoh", action="store_true", help="publish nothing on zenoh")
+    group.add_argument(
+        "--zenoh-config",
+        type=Path,
+        metavar="FILE",
+        help="a zenoh JSON5 configuration (e.g. fume_hil/secure_zenoh/: access control and passwords); "
+        "--zenoh-connect/--zenoh-listen replace its endpoints, multicast scouting stays off",
+    )
 
 
 def zenoh_config(listen: list[str] | tuple[str, ...] = (), connect: list[str] | tuple[str, ...] = ()) -> Any:
@@ -105,20 +112,55 @@ def zenoh_config(listen: list[str] | tuple[str, ...] = (), connect: list[str] | 
     return config
 
 
+def load_zenoh_config(path: Path) -> Any:
+    """A zenoh configuration file, with multicast scouting turned off and a relative password
+    dictionary taken as relative to the file (zenoh would read it from the working directory)."""
+    import zenoh
+
+    if not path.is_file():
+        raise InputError(str(path), "no such zenoh configuration")
+    try:
+        config = zenoh.Config.from_file(str(path))
+    except zenoh.ZError as err:
+        raise InputError(str(path), f"not a zenoh configuration ({_one_line(err)})") from None
+    config.insert_json5("scouting/multicast/enabled", "false")
+    dictionary = json.loads(config.get_json("transport/auth/usrpwd/dictionary_file"))
+    if dictionary and not Path(dictionary).is_absolute():
+        absolute = path.resolve().parent / dictionary
+        config.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str(absolute)))
+    return config
+
+
+def _one_line(err: Exception) -> str:
+    """A zenoh error without its source location, on one line (JSON5 errors draw a caret)."""
+    return " ".join(str(err).split(" at /")[0].split())
+
+
 def open_session_from_args(args: argparse.Namespace) -> Any | None:
     if args.no_zenoh:
         return None
     import zenoh
 
-    connect = args.zenoh_connect if args.zenoh_connect is not None else [DEFAULT_ENDPOINT]
-    for option, endpoints in (("--zenoh-connect", connect), ("--zenoh-listen", args.zenoh_listen)):
+    given = args.zenoh_connect or []
+    for option, endpoints in (("--zenoh-connect", given), ("--zenoh-listen", args.zenoh_listen)):
         for endpoint in endpoints:
             if not ENDPOINT.fullmatch(endpoint):
                 raise InputError(option, f"{endpoint!r} is not a zenoh endpoint (<protocol>/<address>)")
+    if args.zenoh_config is None:
+        connect = args.zenoh_connect if args.zenoh_connect is not None else [DEFAULT_ENDPOINT]
+        try:
+            return zenoh.open(zenoh_config(args.zenoh_listen, connect))
+        except zenoh.ZError as err:
+            raise InputError("zenoh", f"cannot open a session ({str(err).splitlines()[0]})") from None
+    config = load_zenoh_config(args.zenoh_config)
+    if args.zenoh_connect is not None:
+        config.insert_json5("connect/endpoints", json.dumps(args.zenoh_connect))
+    if args.zenoh_listen:
+        config.insert_json5("listen/endpoints", json.dumps(args.zenoh_listen))
     try:
-        return zenoh.open(zenoh_config(args.zenoh_listen, connect))
+        return zenoh.open(config)
     except zenoh.ZError as err:
-        raise InputError("zenoh", f"cannot open a session ({str(err).splitlines()[0]})") from None
+        raise InputError(str(args.zenoh_config), f"zenoh cannot open it ({_one_line(err)})") from None
 
 
 class StreamPublisher:
@@ -169,16 +211,52 @@ class StreamPublisher:
                 self._file.discard()
 
 
+class SequenceGaps:
+    """Counts what each stream lost on the way, from its sequence numbers: a sample whose ``seq`` runs
+    ahead of the one expected means the samples between never arrived; one that goes back means the
+    publisher started again (its count restarts at 0) or a sample came twice or late."""
+
+    def __init__(self) -> None:
+        self._expected: dict[str, int] = {}
+        self.missing: Counter[str] = Counter()  # samples lost, per stream
+        self.gaps: Counter[str] = Counter()  # runs of lost samples, per stream
+        self.restarts: Counter[str] = Counter()  # the sequence went back, per stream
+
+    def observe(self, stream: str, seq: int) -> None:
+        expected = self._expected.get(stream)
+        if expected is not None and seq > expected:
+            self.missing[stream] += seq - expected
+            self.gaps[stream] += 1
+        elif expected is not None and seq < expected:
+            self.restarts[stream] += 1
+        self._expected[stream] = seq + 1
+
+    def report(self) -> dict[str, Any]:
+        return {
+            "missing_samples": sum(self.missing.values()),
+            "gaps": sum(self.gaps.values()),
+            "sequence_restarts": sum(self.restarts.values()),
+            "missing_by_stream": dict(sorted(self.missing.items())),
+        }
+
+
 class StreamCollector:
-    """Subscribes to ``fume/<vehicle>/**`` and keeps every sample, by kind and name (tests, the demo)."""
+    """Subscribes to ``fume/<vehicle>/**`` and keeps every sample, by kind and name (tests, the demo),
+    counting the gaps in each stream's sequence; ``gaps`` may be carried over from an earlier collector
+    (the same streams heard through a new session)."""
 
     def __init__(
-        self, session: Any, vehicle_id: str = "*", on_sample: Callable[[str, Sample], None] | None = None
+        self,
+        session: Any,
+        vehicle_id: str = "*",
+        on_sample: Callable[[str, Sample], None] | None = None,
+        gaps: SequenceGaps | None = None,
     ):
         self._lock = threading.Lock()
         self._samples: defaultdict[tuple[str, str], list[Sample]] = defaultdict(list)
         self._on_sample = on_sample
         self.malformed = 0
+        self.gaps = gaps if gaps is not None else SequenceGaps()
         self._subscriber = session.declare_subscriber(f"fume/{vehicle_id}/**", self._receive)
 
     def _receive(self, zsample: Any) -> None:
@@ -192,12 +270,18 @@ class StreamCollector:
             return
         with self._lock:
             self._samples[(kind, sample.name)].append(sample)
+            self.gaps.observe(f"{parts[1] if len(parts) > 1 else ''}/{kind}/{sample.name}", sample.seq)
         if self._on_sample is not None:
             self._on_sample(kind, sample)
 
     def samples(self, kind: str, name: str) -> list[Sample]:
         with self._lock:
             return list(self._samples[(kind, name)])
+
+    def names(self, kind: str) -> list[str]:
+        """The stream names of ``kind`` heard so far."""
+        with self._lock:
+            return sorted(name for (k, name), samples in self._samples.items() if k == kind and samples)
 
     def close(self) -> None:
         self._subscriber.undeclare()

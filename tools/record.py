@@ -4,6 +4,9 @@ reports them, bus, start and end, versions).
 
 Every file is written under a temporary name and renamed into place when the recording stops (at
 ``--duration``, SIGINT or SIGTERM), so a folder never holds a half-written file under its final name.
+What is buffered goes to the files every FLUSH_INTERVAL_S: a recorder killed outright (SIGKILL, power)
+leaves ``bus.part.<format>`` and ``*.part.jsonl`` readable up to the last second (MF4 excepted: asammdf
+writes its file at the end).
 """
 
 from __future__ import annotations
@@ -25,9 +28,14 @@ from typing import Any
 
 import can
 
-from fume_hil.atomic import partial_path
+from fume_hil.atomic import AtomicTextFile, partial_path
 from fume_hil.errors import InputError
-from fume_hil.streams import AtomicTextFile, Sample, add_zenoh_arguments, open_session_from_args
+from fume_hil.streams import (
+    Sample,
+    SequenceGaps,
+    add_zenoh_arguments,
+    open_session_from_args,
+)
 
 FORMATS = ("blf", "asc", "log", "mf4")
 STREAM_FILES = {
@@ -40,6 +48,7 @@ METADATA = "metadata.json"
 RUN_INFO_KEY = "fume/{vehicle}/run_info"  # the emulator's queryable: its vehicle, cycle, seed, ...
 RUN_INFO_RETRY_S = 1.0
 VERSIONED = ("python-can", "cantools", "eclipse-zenoh", "rerun-sdk", "fume-hil")
+FLUSH_INTERVAL_S = 0.5
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -81,6 +90,7 @@ class _Streams:
         self.counts: Counter[str] = Counter()
         self.vehicles: set[str] = set()
         self.malformed = 0
+        self.gaps = SequenceGaps()
 
     def receive(self, zsample: Any) -> None:
         parts = str(zsample.key_expr).split("/")
@@ -89,12 +99,13 @@ class _Streams:
         if kind not in STREAM_FILES:
             return  # run_info replies and anything else under fume/<vehicle>/ are not streams
         try:
-            Sample.from_json(line)
+            sample = Sample.from_json(line)
         except (ValueError, KeyError, TypeError):
             with self._lock:
                 self.malformed += 1
             return
         with self._lock:
+            self.gaps.observe(f"{parts[1]}/{kind}/{sample.name}", sample.seq)
             file = self._files.get(kind)
             if file is None:
                 file = self._files[kind] = AtomicTextFile(self._folder / STREAM_FILES[kind])
@@ -102,10 +113,29 @@ class _Streams:
             self.counts[kind] += 1
             self.vehicles.add(parts[1])
 
+    def flush(self) -> None:
+        with self._lock:
+            for file in self._files.values():
+                file.flush()
+
     def close(self) -> None:
         with self._lock:
             for file in self._files.values():
                 file.close()
+
+
+def _flush_log(writer: can.io.generic.MessageWriter) -> None:
+    """Puts what the bus log writer holds into its file."""
+    if isinstance(writer, can.BLFWriter):
+        # python-can writes a BLF container only once 128 KiB are buffered, and the file header (with the
+        # start time the frames' ticks count from) only at stop: write both now, as stop would.
+        writer._flush()
+        end = writer.file.tell()
+        writer.file.seek(0)
+        writer._write_header(end)
+        writer.file.seek(end)
+    if isinstance(writer, can.io.generic.FileIOMessageWriter):
+        writer.file.flush()
 
 
 class _RunInfo:
@@ -180,13 +210,18 @@ def run(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(f"recording {spec} into {args.out}/ (SIGINT to stop)", file=sys.stderr, flush=True)
         deadline = None if args.duration is None else time.monotonic() + args.duration
+        flushed_at = time.monotonic()
         try:
             while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
                 run_info.poll()
-                frame = receiver.recv(0.2)
+                frame = receiver.recv(0.1)
                 if frame is not None:
                     writer.on_message_received(frame)
                     frames += 1
+                if time.monotonic() - flushed_at >= FLUSH_INTERVAL_S:
+                    flushed_at = time.monotonic()
+                    _flush_log(writer)
+                    streams.flush()
         finally:
             writer.stop()
             partial.replace(log_path)
@@ -208,6 +243,7 @@ def run(args: argparse.Namespace) -> int:
         "streams": {STREAM_FILES[kind]: count for kind, count in sorted(streams.counts.items())},
         "malformed_samples": streams.malformed,
         "unreadable_bus_messages": receiver.unreadable,
+        "stream_gaps": streams.gaps.report(),  # samples lost on the way, counted by sequence number
         "started": datetime.datetime.fromtimestamp(started, datetime.UTC).isoformat(),
         "started_unix": started,
         "duration_s": round(ended - started, 3),
@@ -219,5 +255,10 @@ def run(args: argparse.Namespace) -> int:
     if not args.quiet:
         counts = ", ".join(f"{count} {name}" for name, count in metadata["streams"].items()) or "no streams"
         took = ended - started
-        print(f"recorded {frames} frames into {log_path} in {took:.1f} s; {counts}", file=sys.stderr)
+        lost = metadata["stream_gaps"]
+        print(
+            f"recorded {frames} frames into {log_path} in {took:.1f} s; {counts}; "
+            f"{lost['missing_samples']} samples missing in {lost['gaps']} gaps",
+            file=sys.stderr,
+        )
     return 0

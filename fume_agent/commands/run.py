@@ -11,6 +11,7 @@ import time
 
 from fume_agent.bus_input import LiveFrames
 from fume_agent.commands._common import AgentRun, add_common_arguments
+from fume_agent.sources import CHECK_INTERVAL_S
 from fume_hil.bus import default_spec, parse_spec
 from fume_hil.realtime import add_realtime_argument, apply_realtime
 
@@ -49,7 +50,9 @@ def run(args: argparse.Namespace) -> int:
     gc.collect()
     gc.freeze()
     gc.set_threshold(200_000, 50, 100)
-    frames = LiveFrames(spec, stop, on_open=None if args.quiet else lambda: _listening(spec))
+    frames = LiveFrames(
+        spec, stop, poll_s=CHECK_INTERVAL_S, on_open=None if args.quiet else lambda: _listening(spec)
+    )
     complete = False
     try:
         agent.consume(frames)
