@@ -14,7 +14,6 @@ import queue
 import sys
 import threading
 import time
-from array import array
 from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -28,6 +27,7 @@ from emulator.advice import AdviceListener, apply_advice
 from emulator.cycles import DriveCycle
 from emulator.driver import Driver, NominalVehicle
 from emulator.faults import FaultTargets, FaultTimeline, sensor_signals
+from emulator.timing import TimingHistogram
 from emulator.network import Network, NetworkStats
 from emulator.plant.base import Plant
 from emulator.scenarios import Scenario
@@ -81,7 +81,7 @@ class RunSummary:
     fuel_used_l: float = 0.0
     distance_m: float = 0.0
     speed_rms_error_mps: float = 0.0
-    lateness_ms: np.ndarray = field(default_factory=lambda: np.zeros(0))  # per frame, live runs
+    lateness: TimingHistogram = field(default_factory=TimingHistogram)  # of each frame sent live
     network: NetworkStats = field(default_factory=NetworkStats)
     pending_events: tuple[str, ...] = ()  # scenario events that never began
     advice_followed: tuple[tuple[float, str, float], ...] = ()  # (t, kind, value) as the driver took it
@@ -104,18 +104,17 @@ class RunSummary:
             "distance_m": self.distance_m,
             "advice_followed": len(self.advice_followed),
         }
-        if self.engine_loop is not None and self.engine_loop.ages_ms:
+        if self.engine_loop is not None and self.engine_loop.ages_ms.count:
             ages = self.engine_loop.ages_ms
-            figures["engine_data_age_p50_ms"], figures["engine_data_age_p99_ms"] = np.percentile(
-                ages, [50, 99]
-            )
-            if self.engine_loop.delays_ms:
-                figures["engine_response_delay_ms"] = float(np.median(self.engine_loop.delays_ms))
+            figures["engine_data_age_p50_ms"] = ages.percentile(50)
+            figures["engine_data_age_p99_ms"] = ages.percentile(99)
+            if self.engine_loop.delays_ms.count:
+                figures["engine_response_delay_ms"] = self.engine_loop.delays_ms.percentile(50)
             figures["engine_loop_too_slow_s"] = self.engine_loop.too_slow_s
-        if self.lateness_ms.size:
-            p50, p99 = np.percentile(self.lateness_ms, [50, 99])
-            figures |= {"lateness_p50_ms": p50, "lateness_p99_ms": p99}
-            figures["lateness_max_ms"] = float(self.lateness_ms.max())
+        if self.lateness.count:
+            figures["lateness_p50_ms"] = self.lateness.percentile(50)
+            figures["lateness_p99_ms"] = self.lateness.percentile(99)
+            figures["lateness_max_ms"] = self.lateness.max_ms
         return figures
 
     def describe(self, bitrate: int) -> str:
@@ -256,10 +255,10 @@ class Emulation:
         else:
             poll_s, alarm = 0.05, None
         inbox = Inbox(frames.bus, poll_s, alarm) if realtime and frames.bus is not None else None
-        tick_lateness = np.empty(steps + 1) if realtime else np.empty(0)
+        recent_lateness: list[float] = []  # of each tick since the last stats sample, live
         speed_error_sq = 0.0
         next_truth = 0.0
-        next_stats, stats_bits, stats_step = STATS_PERIOD_S, 0, 0
+        next_stats, stats_bits = STATS_PERIOD_S, 0
         bitrate = settings.bus_profile.bitrate
         next_progress = 0.0
         network = self.network
@@ -298,7 +297,7 @@ class Emulation:
                         inbox.alarmed.clear()
                         self._drain(t, inbox, outbox)
                         self._supervise_engine(t, frames, inbox)
-                    tick_lateness[step] = (time.perf_counter() - outbox.wall_start - t) * 1e3
+                    recent_lateness.append((time.perf_counter() - outbox.wall_start - t) * 1e3)
                 outbox.send_due(t)
                 if inbox is not None:
                     self._drain(t, inbox, outbox)
@@ -320,9 +319,9 @@ class Emulation:
                     next_truth += TRUTH_PERIOD_S
                 if t >= next_stats - 1e-9:
                     stats = {"bus_load_pct": 100.0 * (frames.bits - stats_bits) / (bitrate * STATS_PERIOD_S)}
-                    if realtime:
-                        recent = tick_lateness[stats_step : step + 1]
-                        stats["schedule_lateness_p99_ms"] = float(np.percentile(recent, 99))
+                    if recent_lateness:
+                        stats["schedule_lateness_p99_ms"] = float(np.percentile(recent_lateness, 99))
+                        recent_lateness.clear()
                     if engine is not None:
                         stats.update(engine.period_figures(time.time()))
                         if stats.get("loop_too_slow"):
@@ -334,7 +333,7 @@ class Emulation:
                             )
                     truth.publish(t, stats)
                     next_stats += STATS_PERIOD_S
-                    stats_bits, stats_step = frames.bits, step + 1
+                    stats_bits = frames.bits
                 if progress is not None and t >= next_progress:
                     progress(t, end)
                     next_progress += end / 20
@@ -374,7 +373,7 @@ class Emulation:
             fuel_used_l=self.state["fuel_used_l"],
             distance_m=self.state["distance_m"],
             speed_rms_error_mps=math.sqrt(speed_error_sq / max(step, 1)),
-            lateness_ms=np.asarray(outbox.lateness_ms, dtype=float),
+            lateness=outbox.lateness,
             network=network.stats,
             advice_followed=tuple(followed),
             engine_loop=None if engine is None else engine.figures,
@@ -454,7 +453,7 @@ class Outbox:
         self._heap: list[tuple[float, int, int, bytes]] = []
         self._now: deque[tuple[float, int, bytes]] = deque()
         self._order = 0
-        self.lateness_ms = array("f")  # per frame sent live: how long after its deadline it left
+        self.lateness = TimingHistogram()  # of each frame sent live: how long after its deadline it left
 
     def queue(self, t: float, timed: list[TimedFrame]) -> None:
         for delay, arbitration_id, data in timed:
@@ -491,7 +490,7 @@ class Outbox:
                 return
             if self.realtime:
                 self.sleep_until(due)
-                self.lateness_ms.append((time.perf_counter() - self.wall_start - due) * 1e3)
+                self.lateness.add((time.perf_counter() - self.wall_start - due) * 1e3)
             self.frames.emit(due, arbitration_id, data)
 
 

@@ -22,6 +22,7 @@ import numpy as np
 
 from bus_profiles import BusProfile
 from emulator.engine.absorber import Absorber, AbsorberMode, AbsorberSettings
+from emulator.timing import TimingHistogram
 from emulator.network import Network
 from emulator.plant.base import Plant
 from emulator.runner import STARTING_TOTALS, Inbox, Outbox
@@ -56,7 +57,7 @@ class EngineSummary:
     commands: Counter[str] = field(default_factory=Counter)
     mode_s: Counter[str] = field(default_factory=Counter)  # time in each absorber mode
     fuel_used_l: float = 0.0
-    lateness_ms: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    lateness: TimingHistogram = field(default_factory=TimingHistogram)
 
     def describe(self) -> str:
         modes = ", ".join(f"{mode} {seconds:.1f} s" for mode, seconds in sorted(self.mode_s.items()))
@@ -66,8 +67,8 @@ class EngineSummary:
             f"absorber: {modes}",
             f"commands: {counted or 'none'}",
         ]
-        if self.lateness_ms.size:
-            p50, p99 = np.percentile(self.lateness_ms, [50, 99])
+        if self.lateness.count:
+            p50, p99 = self.lateness.percentile(50), self.lateness.percentile(99)
             lines.append(f"frame send lateness p50 {p50:.3f} ms, p99 {p99:.3f} ms")
         return "\n".join(lines)
 
@@ -160,7 +161,7 @@ class EngineBench:
             commands=self.counts,
             mode_s=mode_s,
             fuel_used_l=self.state["fuel_used_l"],
-            lateness_ms=np.asarray(outbox.lateness_ms, dtype=float),
+            lateness=outbox.lateness,
         )
 
     def _late(self, timed: list[TimedFrame]) -> list[TimedFrame]:

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from emulator.engine.split import BENCH
+from emulator.timing import TimingHistogram
 from fume_hil.j1939.ids import GLOBAL_ADDRESS, PGN_TP_CM, PGN_TP_DT, frame_id, split_id
 from fume_hil.j1939.override import (
     DEFAULT_LOAD_PGN,
@@ -76,15 +77,16 @@ class EngineData:
 
 @dataclass
 class LoopFigures:
-    ages_ms: list[float] = field(default_factory=list)
-    delays_ms: list[float] = field(default_factory=list)
+    # Whole-run figures in bounded memory (a bench run may last a shift).
+    ages_ms: TimingHistogram = field(default_factory=TimingHistogram)
+    delays_ms: TimingHistogram = field(default_factory=TimingHistogram)
     too_slow_s: float = 0.0
 
     def describe(self) -> str:
-        if not self.ages_ms:
+        if not self.ages_ms.count:
             return "engine loop: no engine data used"
-        age50, age99 = np.percentile(self.ages_ms, [50, 99])
-        delay = f"{np.median(self.delays_ms):.0f} ms" if self.delays_ms else "not measured"
+        age50, age99 = self.ages_ms.percentile(50), self.ages_ms.percentile(99)
+        delay = f"{self.delays_ms.percentile(50):.0f} ms" if self.delays_ms.count else "not measured"
         return (
             f"engine loop: data age p50 {age50:.1f} ms, p99 {age99:.1f} ms; command-to-response delay "
             f"{delay}; too slow for {self.too_slow_s:.1f} s"
@@ -194,7 +196,7 @@ class EngineLink:
             )
             return
         age = now - d.eec1_at
-        self.figures.ages_ms.append(1e3 * age)
+        self.figures.ages_ms.add(1e3 * age)
         self._window_ages.append(1e3 * age)
         problem = None
         if d.speed_rpm is None or d.actual_pct is None:
@@ -233,7 +235,7 @@ class EngineLink:
         fit = self._fit_delay(now)
         if fit is not None:
             delay, residual = fit
-            self.figures.delays_ms.append(delay)
+            self.figures.delays_ms.add(delay)
             figures["loop_response_delay_ms"] = delay
             figures["loop_residual_rms_rpm"] = residual
         if figures:
