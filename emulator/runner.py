@@ -27,12 +27,12 @@ from emulator.advice import AdviceListener, apply_advice
 from emulator.cycles import DriveCycle
 from emulator.driver import Driver, NominalVehicle
 from emulator.faults import FaultTargets, FaultTimeline, sensor_signals
-from emulator.timing import TimingHistogram
 from emulator.network import Network, NetworkStats
 from emulator.plant.base import Plant
 from emulator.scenarios import Scenario
 from emulator.sensors import SensorFault
 from emulator.sinks import FrameSink, TruthSink
+from emulator.timing import TimingHistogram
 from emulator.vehicles import VehicleProfile
 from fume_hil.j1939.transport import TimedFrame
 

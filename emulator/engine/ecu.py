@@ -22,11 +22,11 @@ import numpy as np
 
 from bus_profiles import BusProfile
 from emulator.engine.absorber import Absorber, AbsorberMode, AbsorberSettings
-from emulator.timing import TimingHistogram
 from emulator.network import Network
 from emulator.plant.base import Plant
 from emulator.runner import STARTING_TOTALS, Inbox, Outbox
 from emulator.sinks import FrameSink
+from emulator.timing import TimingHistogram
 from fume_hil.j1939.ids import split_id
 from fume_hil.j1939.override import PGN_TSC1, OverrideMode, decode_load, decode_tsc1
 from fume_hil.j1939.transport import TimedFrame
