@@ -3,26 +3,16 @@
 
 from __future__ import annotations
 
-import argparse
 import sys
 
 from emulator.engine.commands import run
-from fume_hil.errors import InputError
+from fume_hil.cli import run_commands
 
 COMMANDS = (run,)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="fume-engine", description=__doc__.split(";")[0])
-    subparsers = parser.add_subparsers(dest="command", required=True)
-    for command in COMMANDS:
-        command.add_parser(subparsers)
-    args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except InputError as err:
-        print(f"fume-engine: error: {err}", file=sys.stderr)
-        return 2
+    return run_commands("fume-engine", __doc__.split(";")[0], COMMANDS, argv)
 
 
 if __name__ == "__main__":
