@@ -72,6 +72,10 @@ class AgentConfig:
     # the reference that separates an accelerometer's mounting offset from rolling drag.
     tyre_crr: float = 0.008
     tyre_crr_sigma: float = 0.002
+    # The hottest a working cooling system holds the coolant at any load it can reject: the wax
+    # thermostat regulates from 82 °C to fully open at 92 °C, then the viscous fan clutch engages above
+    # 95 °C and holds it there; ET1 reads whole kelvin. The health monitor's over-temperature edge.
+    coolant_regulated_max_c: float = 96.0
     # Lighter regularisation than TVR's RMS-optimal default: a derivative that rounds off the
     # peaks after each shift is correlated with the tractive force and biases the mass high
     # (+3 % at α = 0.01 on the transient cycle, +0.6 % at 0.001); the extra noise only averages out.

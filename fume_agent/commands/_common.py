@@ -83,7 +83,10 @@ class AgentRun:
             StreamPublisher(args.vehicle_id, "health", self.session, args.health), self.sink.rerun
         )
         self.health = HealthMonitor(
-            self.health_sink, HealthConfig(config.driveline_efficiency, config.wheel_rotating_mass_kg)
+            self.health_sink,
+            HealthConfig(
+                config.driveline_efficiency, config.wheel_rotating_mass_kg, config.coolant_regulated_max_c
+            ),
         )
         self.decoder = J1939Decoder(wanted=merge_wanted(WANTED_GROUPS, ECONOMY_GROUPS, HEALTH_GROUPS))
         self.decoder.raw_handlers[PGN_DM1] = self.health.on_dm1

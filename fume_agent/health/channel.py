@@ -5,6 +5,12 @@ detector runs on block means over a fixed amount of qualifying time instead: tha
 nearly independent, which is what the CUSUM's false-alarm arithmetic assumes. The first blocks after
 the residual's model is learned calibrate it (mean and standard deviation of blocks the model was not
 fitted on); from then on each block's z-score goes to the CUSUM.
+
+Where the healthy mean is a range rather than a level (a regulated temperature, which a controller
+holds anywhere in its band as the load asks), the channel is given the range's edge: the CUSUM then
+measures from the worst healthy mean, max(calibrated level, edge) for an upward fault, and since its
+run length only grows as the true mean moves away from its reference, the stated ARL0 is the least
+it gives anywhere in the range (the "acceptable level" design of Page's scheme).
 """
 
 from __future__ import annotations
@@ -35,8 +41,12 @@ class ChannelSpec:
 
 
 class Channel:
-    def __init__(self, spec: ChannelSpec, k: float, h: float, emit: Emit) -> None:
+    def __init__(
+        self, spec: ChannelSpec, k: float, h: float, emit: Emit, healthy_edge: float | None = None
+    ) -> None:
+        """``healthy_edge``: the farthest a healthy mean can sit in the fault's direction, if known."""
         self.spec = spec
+        self.healthy_edge = healthy_edge
         self.k = k
         self.h = h
         self._emit = emit
@@ -89,7 +99,10 @@ class Channel:
             self._calibration.append(block)
             if len(self._calibration) >= spec.calibration_blocks:
                 values = np.array(self._calibration)
-                self.mean = float(values.mean())
+                level = float(values.mean())
+                if self.healthy_edge is not None:
+                    level = spec.direction * max(spec.direction * level, spec.direction * self.healthy_edge)
+                self.mean = level
                 self.sigma = max(float(values.std(ddof=1)), spec.sigma_floor)
                 self._emit(
                     f"calibration/{spec.name}",

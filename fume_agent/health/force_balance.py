@@ -7,7 +7,11 @@ not know about it. Both residuals are in percent of the reference torque, the un
 ``force_balance``: the torque EEC1 reports, less nominal friction, against what the road load asks
 for, (m + m_rot)·a + C1 + C2·v + C3·v² + m·g·sin α through the driveline, plus the engine's own
 inertia. The mass and resistance come from the agent's estimator, frozen once it has learned enough:
-the estimator itself keeps adapting and would slowly take any wear into C1.
+the estimator itself keeps adapting and would slowly take any wear into C1. The accelerometer's
+mounting offset is frozen with them: the published grade has the current offset estimate taken out
+and the published C1 the same offset put in, so a frozen C1 against a current grade would be off by
+m·Δoffset, and the offset estimate drifts as it, too, takes in wear (more torque for the same
+motion looks like a downhill bias).
 
 ``engine_friction``: standing still on the brake, with the accelerator up, the transmission lets the
 engine idle free, so indicated torque is the friction (and accessories) alone: EEC1 against EEC3
@@ -30,15 +34,20 @@ class RoadLoad:
     c1_n: float
     c2_n_per_mps: float
     c3_n_per_mps2: float
+    accel_offset_mps2: float = 0.0  # the accelerometer offset estimate the grade had then
 
-    def wheel_force(self, accel: float, speed: float, grade: float, rotating_kg: float) -> float:
-        """Wheel force that accelerates the truck (and its wheels) against the road."""
+    def wheel_force(
+        self, accel: float, speed: float, grade: float, rotating_kg: float, accel_offset_mps2: float = 0.0
+    ) -> float:
+        """Wheel force that accelerates the truck (and its wheels) against the road, on a grade
+        published with the offset estimate ``accel_offset_mps2`` taken out."""
+        gravity = G * math.sin(math.atan(grade)) + accel_offset_mps2 - self.accel_offset_mps2
         return (
             (self.mass_kg + rotating_kg) * accel
             + self.c1_n
             + self.c2_n_per_mps * speed
             + self.c3_n_per_mps2 * speed * speed
-            + self.mass_kg * G * math.sin(math.atan(grade))
+            + self.mass_kg * gravity
         )
 
 
@@ -54,12 +63,14 @@ def force_balance_residual(
     engine_inertia_kgm2: float,
     efficiency: float,
     rotating_kg: float,
+    accel_offset_mps2: float = 0.0,
 ) -> float:
     """Reported net torque less the torque the road load asks for, in percent of reference torque.
 
     Locked in gear the engine turns at ω = k·v (k = ω/v), so wheel force F = T·k·η less J_e·k²·a."""
     ratio = rpm * (2 * math.pi / 60) / speed
-    force = load.wheel_force(accel, speed, grade, rotating_kg) + engine_inertia_kgm2 * ratio * ratio * accel
+    force = load.wheel_force(accel, speed, grade, rotating_kg, accel_offset_mps2)
+    force += engine_inertia_kgm2 * ratio * ratio * accel
     required_pct = 100.0 * force / (ratio * efficiency * reference_nm)
     return torque_pct - friction_pct - required_pct
 

@@ -11,14 +11,16 @@ then calibrated on the blocks that follow, then watched:
 | ``force_balance`` | EEC1 net torque less the frozen road load's | estimator's m, C1..C3 | wear, drag |
 | ``fuel_efficiency`` | LFE1 fuel rate over a learned speed × torque map | BSFC × power, by bin | injectors |
 | ``oil_pressure`` | EFL/P1 oil pressure over a learned pump law | log-linear | pump wear |
-| ``coolant_high`` / ``coolant_low`` | ET1 coolant temperature once warm | its level | thermostat |
+| ``coolant_high`` / ``coolant_low`` | ET1 coolant temperature once warm | band top / level | thermostat |
 
 Thresholds, for a stated false-alarm rate: every channel's CUSUM (k = 0.5, tuned to a shift of one
 block standard deviation) gets an in-control average run length of FALSE_ALARM_MARGIN times the test
 horizon (two hours of driving) times the number of channels, counted in its own blocks, so that all
 channels together raise a false alarm less than once in ten such horizons if the blocks were
 independent and normal. The standard deviation never falls below a floor per channel, the smallest
-change worth reporting, which also guards against a calibration that happened to be quiet.
+change worth reporting, which also guards against a calibration that happened to be quiet. Where a
+healthy mean is a range (the regulated coolant), the CUSUM measures from the range's edge, so the
+rate holds at any point in it (see channel.py).
 
 DM1 from every ECU goes into the active-DTC list; each code that becomes active, changes its count or
 clears is published as ``health/dtc/<source>/<spn>.<fmi>``, and each lamp as ``health/lamp/<name>``.
@@ -39,7 +41,7 @@ from fume_agent.health.force_balance import RoadLoad, engine_friction_residual, 
 from fume_agent.health.fuel import FuelMap
 from fume_agent.health.thermal import WARM_COOLANT_C, OilPressureLaw
 from fume_agent.pipeline import Estimate
-from fume_agent.signals import History
+from fume_agent.signals import FrictionCurve, History
 
 HORIZON_S = 7200.0  # the stated test horizon: two hours of driving
 FALSE_ALARM_MARGIN = 10.0  # ... and an in-control run length ten times that, all channels together
@@ -51,8 +53,10 @@ CHANNELS = (
     # A bin's factor is learned from ten seconds of it: transients there leave it a percent or two off.
     ChannelSpec("fuel_efficiency", +1, block_s=10.0, unit="%", sigma_floor=2.0),
     ChannelSpec("oil_pressure", -1, block_s=20.0, unit="%", sigma_floor=2.0),
-    # A working thermostat holds the coolant within a few kelvin of its level, more with the load.
-    ChannelSpec("coolant_high", +1, block_s=30.0, unit="K", sigma_floor=2.5, calibration_blocks=10),
+    # Over-temperature is judged from the top of the regulated band (HealthConfig), which covers the
+    # load: what is left is ET1's resolution of a kelvin. Under-temperature from the calibrated level:
+    # a working thermostat holds the coolant within a few kelvin of it, more with the load.
+    ChannelSpec("coolant_high", +1, block_s=30.0, unit="K", sigma_floor=1.0, calibration_blocks=10),
     ChannelSpec("coolant_low", -1, block_s=30.0, unit="K", sigma_floor=2.5, calibration_blocks=10),
 )
 
@@ -64,6 +68,7 @@ CHANNELS = (
 FREEZE_EXCITATION_S = 150.0
 REFERENCE_LAG_S = 120.0
 MIN_SPEED_MPS = 3.0
+FRICTION_CURVE_POINTS = 2400  # EEC3 at 4 Hz: ten minutes of (speed, friction) pairs
 MIN_NET_TORQUE_PCT = 5.0  # driving, not coasting: on overrun the engine reports no indicated torque
 GUARD_S = 0.5
 SETTLE_S = 1.5
@@ -88,6 +93,8 @@ def _thresholds() -> dict[str, float]:
 class HealthConfig:
     driveline_efficiency: float
     wheel_rotating_mass_kg: float
+    # The top of the coolant's regulated band (see AgentConfig); None: the calibrated level only.
+    coolant_regulated_max_c: float | None = None
 
 
 class HealthMonitor:
@@ -96,14 +103,19 @@ class HealthMonitor:
         self.config = config
         self._emit_sample = emit
         thresholds = _thresholds()
+        edges = {"coolant_high": config.coolant_regulated_max_c}
         self.channels = {
-            spec.name: Channel(spec, CUSUM_K, thresholds[spec.name], self._emit) for spec in CHANNELS
+            spec.name: Channel(spec, CUSUM_K, thresholds[spec.name], self._emit, edges.get(spec.name))
+            for spec in CHANNELS
         }
         self.dtcs = DtcTracker()
         self.newest_frame_time = -math.inf
         self.torque_pct = History()
         self.engine_rpm = History()
         self.friction_pct = History()
+        # EEC3's friction comes in whole percent: at a given speed its rounding is a fixed error, so the
+        # force balance reads the curve through it instead (the idle residual's speed does not move).
+        self.friction_curve = FrictionCurve(keep=FRICTION_CURVE_POINTS)
         self.shifting = History()
         self.unlocked = History()
         self.braking = History()
@@ -157,8 +169,11 @@ class HealthMonitor:
         self._update_idle(t)
 
     def _on_eec3(self, t: float, v: dict[str, float | None]) -> None:
-        if v["NominalFrictionPctTorque"] is not None:
-            self.friction_pct.append(t, v["NominalFrictionPctTorque"])
+        friction, rpm = v["NominalFrictionPctTorque"], self.engine_rpm.at(t)
+        if friction is not None:
+            self.friction_pct.append(t, friction)
+            if rpm is not None:
+                self.friction_curve.add(rpm, friction)
 
     def _on_ec1(self, t: float, v: dict[str, float | None]) -> None:
         if v["EngineReferenceTorque"]:
@@ -277,7 +292,13 @@ class HealthMonitor:
         if excitation_s - self._excitation_at_change < FREEZE_EXCITATION_S:
             return
         latest = self._latest
-        load = RoadLoad(latest["mass_kg"], latest["c1_n"], latest["c2_n_per_mps"], latest["c3_n_per_mps2"])
+        load = RoadLoad(
+            latest["mass_kg"],
+            latest["c1_n"],
+            latest["c2_n_per_mps"],
+            latest["c3_n_per_mps2"],
+            latest.get("accelerometer_offset_mps2", 0.0),
+        )
         if not self._loads or excitation_s > self._loads[-1][0]:
             self._loads.append((excitation_s, load))
         if self.road_load is None:
@@ -301,8 +322,10 @@ class HealthMonitor:
             return
         pct = self.torque_pct.mean(t - 0.05, t + 0.05)
         rpm = self.engine_rpm.mean(t - 0.05, t + 0.05)
-        friction = self.friction_pct.at(t)
-        if pct is None or rpm is None or friction is None or pct - friction < MIN_NET_TORQUE_PCT:
+        if pct is None or rpm is None:
+            return
+        friction = self.friction_curve.at(rpm)
+        if pct - friction < MIN_NET_TORQUE_PCT:
             return
         accel, grade = self._instant["accel_mps2"], self._instant["grade"]
         if not (math.isfinite(accel) and math.isfinite(grade)):
@@ -319,6 +342,7 @@ class HealthMonitor:
             self.engine_inertia_kgm2,
             self.config.driveline_efficiency,
             self.config.wheel_rotating_mass_kg,
+            self._latest.get("accelerometer_offset_mps2", 0.0),
         )
         self.channels["force_balance"].add(t, residual, 0.1)
 

@@ -6,9 +6,12 @@ the oil temperature: fitted by least squares while the engine
 is healthy, away from the relief valve (the highest pressures seen are left out). A worn pump leaks
 internally and delivers a share of that; the residual is the relative shortfall, in percent.
 
-Coolant: once warm, a working thermostat holds the coolant in a narrow band whatever the load, so the
-residual is the coolant temperature's departure from the level learned after warm-up, in kelvin: up
-when the thermostat sticks closed (or the radiator clogs), down at speed when it sticks open.
+Coolant: once warm, the thermostat and then the fan clutch hold the coolant in a band: a wax
+thermostat regulates proportionally, so the coolant sits near its opening temperature at light load
+and climbs toward full opening (and the fan's engagement) as the load rises. The residual is the
+coolant temperature in kelvin, judged upward from the top of that band (a thermostat stuck closed or a
+clogged radiator runs past it) and downward from the level learned after warm-up (stuck open, it
+falls below that at speed).
 """
 
 from __future__ import annotations

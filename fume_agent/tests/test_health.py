@@ -1,5 +1,6 @@
 """Health monitor units: the CUSUM's false-alarm rate and delay on synthetic data, streaming equals batch,
-alarms that clear, channel onsets, the learned fuel map and oil law, and DM1 into the DTC list."""
+alarms that clear, channel onsets, a healthy range's edge, the force balance's frozen accelerometer
+offset, the learned fuel map and oil law, and DM1 into the DTC list."""
 
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ from fume_agent.health.detectors import (
     shewhart_threshold,
 )
 from fume_agent.health.dtc import DtcTracker
+from fume_agent.health.force_balance import G, RoadLoad, force_balance_residual
 from fume_agent.health.fuel import BIN_SAMPLES, FuelMap
 from fume_agent.health.thermal import OilPressureLaw
 from fume_hil.j1939.dm1 import Dtc, Lamps, encode_dm1
@@ -125,6 +127,56 @@ def test_channel_calibrates_then_raises_with_onset_and_severity_then_clears():
     assert raised[3]["confidence"] > 0.99
     assert alarms[-1][1] == 0.0 and 200 <= alarms[-1][2] <= 260
     assert channel.raised == 1
+
+
+def test_a_healthy_range_is_judged_from_its_edge_so_anywhere_inside_stays_quiet():
+    """A regulated temperature calibrated at light load (85) that the load may carry up to the band's
+    top (96): the same blocks raise an alarm against the level but not against the edge, and a climb
+    past the edge (a stuck thermostat) still does."""
+    rng = np.random.default_rng(8)
+
+    def run(edge: float | None, top: float) -> list:
+        emitted: list = []
+        spec = ChannelSpec("coolant", +1, block_s=1.0, unit="K", sigma_floor=1.0, calibration_blocks=10)
+        channel = Channel(spec, 0.5, cusum_threshold(10_000, 0.5), lambda *s: emitted.append(s), edge)
+        t = np.arange(0.0, 300.0, 0.5)
+        level = np.where(t < 20, 85.0, np.minimum(85.0 + 0.5 * (t - 20), top))
+        for ti, vi in zip(t, level + 0.3 * rng.standard_normal(t.size), strict=True):
+            channel.add(float(ti), float(vi), 0.5)
+        return [s for s in emitted if s[0] == "coolant" and s[1] == 1.0]
+
+    assert run(None, 95.0)  # from the level, a heavy load looks like a fault
+    assert not run(96.0, 95.0)
+    (raised, *_) = run(96.0, 110.0)
+    assert 42 < raised[2] <= 52  # after the edge is passed (t = 42 s), within ten blocks
+
+
+def test_force_balance_holds_the_accelerometer_offset_it_was_frozen_with():
+    """The published grade has the offset estimate of the moment taken out; with the frozen one put back,
+    a drifting estimate moves nothing, and without it the residual moves by m·Δoffset."""
+    mass, rotating, reference, efficiency = 20_000.0, 800.0, 2500.0, 0.97
+    load = RoadLoad(mass, 1200.0, 5.0, 3.5, accel_offset_mps2=0.006)
+    speed, rpm, accel, road_sin = 22.0, 1150.0, 0.02, 0.01
+    ratio = rpm * (2 * math.pi / 60) / speed
+    force = (
+        (mass + rotating + 3.0 * ratio**2) * accel
+        + 1200.0
+        + 5.0 * speed
+        + 3.5 * speed**2
+        + mass * G * road_sin
+    )
+    torque_pct = 100 * force / (ratio * efficiency * reference) + 8.0
+
+    def residual(offset: float, held: bool) -> float:
+        # The accelerometer reads the same; the published grade carries the estimate's change.
+        grade = math.tan(math.asin(road_sin - (offset - 0.006) / G))
+        args = (load, accel, speed, grade, torque_pct, 8.0, rpm, reference, 3.0, efficiency, rotating)
+        return force_balance_residual(*args, offset if held else 0.006)
+
+    assert residual(0.006, True) == pytest.approx(0.0, abs=1e-9)
+    assert residual(0.009, True) == pytest.approx(0.0, abs=1e-9)
+    drift_pct = 100 * mass * 0.003 / (ratio * efficiency * reference)
+    assert residual(0.009, False) == pytest.approx(drift_pct, rel=1e-6)
 
 
 def test_fuel_map_learns_a_smooth_map_then_each_bin_its_factor_and_sees_worn_injectors():
