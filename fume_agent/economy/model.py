@@ -13,27 +13,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fume_agent.economy.fuel_map import FuelMapState, fuel_map_init, fuel_map_rate, fuel_map_seen
+from fume_agent.estimators.road_load import RoadLoad
 
-G = 9.80665
 RPM_PER_RADPS = 30.0 / math.pi
 MIN_GEAR_SAMPLES = 10  # locked-in-gear samples before a gear's ratio counts as known
 RPM_MARGIN_IDLE = 150.0  # a gear that would run the engine this close to idle lugs it
 RPM_MARGIN_HIGH_IDLE = 300.0  # ...or this close to the governor, which would take the power away
 WOT_SHARE = 0.9  # a gear that needs more than this share of full-load torque has no reserve
-
-
-@dataclass(frozen=True)
-class RoadLoad:
-    mass_kg: float
-    c1_n: float
-    c2_n_per_mps: float
-    c3_n_per_mps2: float
-
-    def force(self, speed_mps: float, grade: float = 0.0, accel_mps2: float = 0.0) -> float:
-        """Tractive force at the wheels to hold `accel_mps2` at `speed_mps` on `grade`, N."""
-        slope = self.mass_kg * G * math.sin(math.atan(grade))
-        drag = self.c1_n + self.c2_n_per_mps * speed_mps + self.c3_n_per_mps2 * speed_mps * speed_mps
-        return self.mass_kg * accel_mps2 + drag + slope
 
 
 @dataclass

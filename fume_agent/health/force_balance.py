@@ -21,34 +21,8 @@ directly, with no vehicle model in between.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
-G = 9.80665
-
-
-@dataclass(frozen=True)
-class RoadLoad:
-    """The healthy truck's force balance, as the estimator had it when frozen."""
-
-    mass_kg: float
-    c1_n: float
-    c2_n_per_mps: float
-    c3_n_per_mps2: float
-    accel_offset_mps2: float = 0.0  # the accelerometer offset estimate the grade had then
-
-    def wheel_force(
-        self, accel: float, speed: float, grade: float, rotating_kg: float, accel_offset_mps2: float = 0.0
-    ) -> float:
-        """Wheel force that accelerates the truck (and its wheels) against the road, on a grade
-        published with the offset estimate ``accel_offset_mps2`` taken out."""
-        gravity = G * math.sin(math.atan(grade)) + accel_offset_mps2 - self.accel_offset_mps2
-        return (
-            (self.mass_kg + rotating_kg) * accel
-            + self.c1_n
-            + self.c2_n_per_mps * speed
-            + self.c3_n_per_mps2 * speed * speed
-            + self.mass_kg * gravity
-        )
+from fume_agent.estimators.road_load import RoadLoad
 
 
 def force_balance_residual(
@@ -69,7 +43,7 @@ def force_balance_residual(
 
     Locked in gear the engine turns at ω = k·v (k = ω/v), so wheel force F = T·k·η less J_e·k²·a."""
     ratio = rpm * (2 * math.pi / 60) / speed
-    force = load.wheel_force(accel, speed, grade, rotating_kg, accel_offset_mps2)
+    force = load.force(speed, grade, accel, rotating_kg, accel_offset_mps2)
     force += engine_inertia_kgm2 * ratio * ratio * accel
     required_pct = 100.0 * force / (ratio * efficiency * reference_nm)
     return torque_pct - friction_pct - required_pct

@@ -34,10 +34,11 @@ from dataclasses import dataclass
 from typing import Any
 
 from fume_agent.decoder import Decoded
+from fume_agent.estimators.road_load import RoadLoad
 from fume_agent.health.channel import Channel, ChannelSpec
 from fume_agent.health.detectors import cusum_threshold
 from fume_agent.health.dtc import DtcTracker
-from fume_agent.health.force_balance import RoadLoad, engine_friction_residual, force_balance_residual
+from fume_agent.health.force_balance import engine_friction_residual, force_balance_residual
 from fume_agent.health.fuel import FuelMap
 from fume_agent.health.thermal import WARM_COOLANT_C, OilPressureLaw
 from fume_agent.pipeline import Estimate

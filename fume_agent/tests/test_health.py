@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from fume_agent.decoder import J1939Decoder
+from fume_agent.estimators.road_load import G, RoadLoad
 from fume_agent.health.channel import Channel, ChannelSpec
 from fume_agent.health.detectors import (
     cusum,
@@ -20,7 +21,7 @@ from fume_agent.health.detectors import (
     shewhart_threshold,
 )
 from fume_agent.health.dtc import DtcTracker
-from fume_agent.health.force_balance import G, RoadLoad, force_balance_residual
+from fume_agent.health.force_balance import force_balance_residual
 from fume_agent.health.fuel import BIN_SAMPLES, FuelMap
 from fume_agent.health.thermal import OilPressureLaw
 from fume_hil.j1939.dm1 import Dtc, Lamps, encode_dm1
