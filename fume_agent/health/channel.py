@@ -11,6 +11,13 @@ holds anywhere in its band as the load asks), the channel is given the range's e
 measures from the worst healthy mean, max(calibrated level, edge) for an upward fault, and since its
 run length only grows as the true mean moves away from its reference, the stated ARL0 is the least
 it gives anywhere in the range (the "acceptable level" design of Page's scheme).
+
+Where the residual's model has parameters known only to within a standard deviation (the learned
+mass and resistance), the calibration's mean holds their error at the calibration's operating point,
+and elsewhere the error differs by the parameters' errors times the change in the residual's
+sensitivity to them: a mass 1 % heavy calibrated on a long climb reads as a torque surplus on the
+flat. Each sample then comes with its sensitivities; the block's variance adds
+Σ (σ_j · (s_j − s_j at calibration))², so blocks far from where the channel calibrated weigh less.
 """
 
 from __future__ import annotations
@@ -40,6 +47,45 @@ class ChannelSpec:
     calibration_blocks: int = 12
 
 
+@dataclass
+class Block:
+    start: float
+    end: float
+    mean: float
+    sensitivity: np.ndarray | None  # the block's mean sensitivity to each model parameter
+
+
+class BlockAccumulator:
+    """Sums samples until ``block_s`` seconds of qualifying operation make a block."""
+
+    def __init__(self, block_s: float) -> None:
+        self.block_s = block_s
+        self._sum = self._weight = 0.0
+        self._sensitivity_sum: np.ndarray | None = None
+        self._start: float | None = None
+
+    def add(self, t: float, value: float, weight_s: float, sensitivity: np.ndarray | None) -> Block | None:
+        if self._start is None:
+            self._start = t
+        self._sum += value * weight_s
+        self._weight += weight_s
+        if sensitivity is not None:
+            weighted = sensitivity * weight_s
+            self._sensitivity_sum = (
+                weighted if self._sensitivity_sum is None else self._sensitivity_sum + weighted
+            )
+        if self._weight < self.block_s - 1e-9:
+            return None
+        total = self._sensitivity_sum
+        block = Block(
+            self._start, t, self._sum / self._weight, None if total is None else total / self._weight
+        )
+        self._sum = self._weight = 0.0
+        self._sensitivity_sum = None
+        self._start = None
+        return block
+
+
 class Channel:
     def __init__(
         self, spec: ChannelSpec, k: float, h: float, emit: Emit, healthy_edge: float | None = None
@@ -50,10 +96,11 @@ class Channel:
         self.k = k
         self.h = h
         self._emit = emit
-        self._sum = 0.0
-        self._weight = 0.0
-        self._block_start: float | None = None
-        self._calibration: list[float] = []
+        self._blocks = BlockAccumulator(spec.block_s)
+        self._calibration: list[Block] = []
+        self._reference_sensitivity: np.ndarray | None = None
+        # The model parameters' standard deviations, in the units the sensitivities are per (owner-set).
+        self.parameter_sigma: np.ndarray | None = None
         self.mean: float | None = None
         self.sigma: float | None = None
         self._state = CusumState()
@@ -67,56 +114,75 @@ class Channel:
         """No evidence of a change: the CUSUM is at zero (or still calibrating)."""
         return self._state.g == 0.0 and not self.alarm
 
-    def add(self, t: float, value: float, weight_s: float) -> None:
-        """One residual sample worth ``weight_s`` seconds of qualifying operation."""
+    @property
+    def calibrating(self) -> bool:
+        return self.mean is None
+
+    def add(self, t: float, value: float, weight_s: float, sensitivity: np.ndarray | None = None) -> None:
+        """One residual sample worth ``weight_s`` seconds of qualifying operation, with its sensitivity to
+        each model parameter (residual units per parameter unit) where the model has uncertain ones."""
         if not math.isfinite(value):
             return
-        if self._block_start is None:
-            self._block_start = t
-        self._sum += value * weight_s
-        self._weight += weight_s
-        if self._weight >= self.spec.block_s - 1e-9:
-            block = self._sum / self._weight
-            start = self._block_start
-            self._sum = self._weight = 0.0
-            self._block_start = None
-            self._on_block(start, t, block)
+        block = self._blocks.add(t, value, weight_s, sensitivity)
+        if block is not None:
+            self._on_block(block)
+
+    def recalibrate(self, samples: list[tuple[float, float, float, np.ndarray | None]]) -> None:
+        """The residual's model moved (a better-learned reference, taken while nothing was suspected):
+        the calibration's samples, (t, value, weight_s, sensitivity) as re-evaluated under the new model,
+        replace the old ones, so that the healthy level is the new model's at the same operating points."""
+        accumulator = BlockAccumulator(self.spec.block_s)
+        blocks = [
+            b for b in (accumulator.add(*sample) for sample in samples if math.isfinite(sample[1])) if b
+        ]
+        if len(blocks) >= self.spec.calibration_blocks:
+            self._calibrate(blocks[: self.spec.calibration_blocks], blocks[-1].end, announce=False)
 
     def restart(self) -> None:
         """The model was re-learned (a payload change, say): calibrate again, drop any alarm."""
         if self.alarm:
             self._clear(self._starts[-1] if self._starts else 0.0)
-        self._sum = self._weight = 0.0
-        self._block_start = None
+        self._blocks = BlockAccumulator(self.spec.block_s)
         self._calibration.clear()
+        self._reference_sensitivity = None
         self.mean = self.sigma = None
         self._state = CusumState()
         self._starts.clear()
 
-    def _on_block(self, start: float, end: float, block: float) -> None:
+    def _calibrate(self, blocks: list[Block], end: float, announce: bool = True) -> None:
+        spec = self.spec
+        values = np.array([b.mean for b in blocks])
+        sensitivities = [b.sensitivity for b in blocks if b.sensitivity is not None]
+        self._reference_sensitivity = (
+            np.mean(sensitivities, axis=0) if len(sensitivities) == len(blocks) else None
+        )
+        level = float(values.mean())
+        if self.healthy_edge is not None:
+            level = spec.direction * max(spec.direction * level, spec.direction * self.healthy_edge)
+        self.mean = level
+        self.sigma = max(float(values.std(ddof=1)), spec.sigma_floor)
+        if announce:
+            self._emit(
+                f"calibration/{spec.name}",
+                self.mean,
+                end,
+                {"sigma": self.sigma, "unit": spec.unit, "h": self.h, "k": self.k},
+            )
+
+    def _on_block(self, block: Block) -> None:
         spec = self.spec
         if self.mean is None:
             self._calibration.append(block)
             if len(self._calibration) >= spec.calibration_blocks:
-                values = np.array(self._calibration)
-                level = float(values.mean())
-                if self.healthy_edge is not None:
-                    level = spec.direction * max(spec.direction * level, spec.direction * self.healthy_edge)
-                self.mean = level
-                self.sigma = max(float(values.std(ddof=1)), spec.sigma_floor)
-                self._emit(
-                    f"calibration/{spec.name}",
-                    self.mean,
-                    end,
-                    {"sigma": self.sigma, "unit": spec.unit, "h": self.h, "k": self.k},
-                )
+                self._calibrate(self._calibration, block.end)
             return
         assert self.sigma is not None
-        z = spec.direction * (block - self.mean) / self.sigma
+        z = spec.direction * (block.mean - self.mean) / self._block_sigma(block.sensitivity)
         self.blocks += 1
-        self._starts.append(start)
+        self._starts.append(block.start)
+        end = block.end
         _, alarm, run, self._state = cusum(np.array([z]), self.k, self.h, self._state)
-        self._emit(f"residual/{spec.name}", z, end, {"block": block, "g": self._state.g})
+        self._emit(f"residual/{spec.name}", z, end, {"block": block.mean, "g": self._state.g})
         if alarm[0] and not self.alarm:
             self.alarm = True
             self.raised += 1
@@ -125,6 +191,15 @@ class Channel:
             self._publish(end, 1.0, int(run[0]))  # still on: the severity so far
         elif self.alarm:
             self._clear(end)
+
+    def _block_sigma(self, sensitivity: np.ndarray | None) -> float:
+        """The healthy block's standard deviation at its operating point (see the module's notes)."""
+        assert self.sigma is not None
+        reference, parameter_sigma = self._reference_sensitivity, self.parameter_sigma
+        if sensitivity is None or reference is None or parameter_sigma is None:
+            return self.sigma
+        model = parameter_sigma * (sensitivity - reference)
+        return math.sqrt(self.sigma**2 + float(model @ model))
 
     def _publish(self, t: float, value: float, run: int) -> None:
         state = self._state

@@ -16,13 +16,20 @@ motion looks like a downhill bias).
 ``engine_friction``: standing still on the brake, with the accelerator up, the transmission lets the
 engine idle free, so indicated torque is the friction (and accessories) alone: EEC1 against EEC3
 directly, with no vehicle model in between.
+
+The learned mass and C1 are known to within their confidence intervals, and the channel's
+calibration only absorbs their error where it calibrated: :func:`force_balance_sensitivity` gives
+the channel the residual's sensitivity to each, so that it can widen a block's healthy spread by how
+far the block's grade, acceleration and gear are from the calibration's.
 """
 
 from __future__ import annotations
 
 import math
 
-from fume_agent.estimators.road_load import RoadLoad
+import numpy as np
+
+from fume_agent.estimators.road_load import G, RoadLoad
 
 
 def force_balance_residual(
@@ -47,6 +54,17 @@ def force_balance_residual(
     force += engine_inertia_kgm2 * ratio * ratio * accel
     required_pct = 100.0 * force / (ratio * efficiency * reference_nm)
     return torque_pct - friction_pct - required_pct
+
+
+def force_balance_sensitivity(
+    accel: float, speed: float, grade: float, rpm: float, reference_nm: float, efficiency: float
+) -> np.ndarray:
+    """How much the residual moves per kilogram of mass error and per newton of constant-force error
+    (C1, or the accelerometer offset times the mass), in percent of reference torque: the directions
+    in which the learned road load is least certain."""
+    wheel_force_per_pct = rpm * (2 * math.pi / 60) / speed * efficiency * reference_nm / 100.0
+    inertial_and_weight = accel + G * math.sin(math.atan(grade))
+    return np.array([inertial_and_weight, 1.0]) / wheel_force_per_pct
 
 
 def engine_friction_residual(torque_pct: float, friction_pct: float) -> float:

@@ -31,14 +31,20 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
+
+import numpy as np
 
 from fume_agent.decoder import Decoded
 from fume_agent.estimators.road_load import RoadLoad
 from fume_agent.health.channel import Channel, ChannelSpec
 from fume_agent.health.detectors import cusum_threshold
 from fume_agent.health.dtc import DtcTracker
-from fume_agent.health.force_balance import engine_friction_residual, force_balance_residual
+from fume_agent.health.force_balance import (
+    engine_friction_residual,
+    force_balance_residual,
+    force_balance_sensitivity,
+)
 from fume_agent.health.fuel import FuelMap
 from fume_agent.health.thermal import WARM_COOLANT_C, OilPressureLaw
 from fume_agent.pipeline import Estimate
@@ -68,6 +74,7 @@ CHANNELS = (
 # widen, but it also takes wear into C1 over time, which the lag and the hold keep out of the reference.
 FREEZE_EXCITATION_S = 150.0
 REFERENCE_LAG_S = 120.0
+REFERENCE_STEP_S = 10.0  # ... taken in steps of this much excitation: each re-judges the calibration
 MIN_SPEED_MPS = 3.0
 FRICTION_CURVE_POINTS = 2400  # EEC3 at 4 Hz: ten minutes of (speed, friction) pairs
 MIN_NET_TORQUE_PCT = 5.0  # driving, not coasting: on overrun the engine reports no indicated torque
@@ -88,6 +95,21 @@ def _thresholds() -> dict[str, float]:
         spec.name: cusum_threshold(FALSE_ALARM_MARGIN * len(CHANNELS) * HORIZON_S / spec.block_s, CUSUM_K)
         for spec in CHANNELS
     }
+
+
+class ForceSample(NamedTuple):
+    """What one force-balance sample was computed from, kept for re-judging under a new reference."""
+
+    t: float
+    accel: float
+    speed: float
+    grade: float
+    torque_pct: float
+    friction_pct: float
+    rpm: float
+    reference_nm: float
+    engine_inertia_kgm2: float
+    accel_offset_mps2: float
 
 
 @dataclass(frozen=True)
@@ -133,10 +155,14 @@ class HealthMonitor:
         self.oil_law = OilPressureLaw()
         # From the pipeline's estimates
         self._latest: dict[str, float] = {}
+        self._ci95: dict[str, tuple[float, float]] = {}
         self._instant: dict[str, float] = {}
         self._instant_t = math.nan
         self.road_load: RoadLoad | None = None
-        self._loads: list[tuple[float, RoadLoad]] = []  # (valid excitation, the estimator's load then)
+        # (valid excitation, the estimator's load then, its mass and C1 standard deviations)
+        self._loads: list[tuple[float, RoadLoad, np.ndarray]] = []
+        self._calibration_inputs: list[ForceSample] = []  # what the force balance calibrated on
+        self._reference_excitation = -math.inf
         self._payload_changes = 0.0
         self._excitation_at_change = 0.0
         self._lamps: dict[str, bool] = {}
@@ -277,6 +303,8 @@ class HealthMonitor:
                 self._force_sample(estimate.t_ref)
             return
         self._latest[name] = estimate.value
+        if estimate.ci95 is not None:
+            self._ci95[name] = estimate.ci95
         if name == "valid_excitation_s":
             self._watch_road_load(estimate.value)
 
@@ -289,6 +317,7 @@ class HealthMonitor:
             self._excitation_at_change = excitation_s
             self.road_load = None
             self._loads.clear()
+            self._calibration_inputs.clear()
             channel.restart()
         if excitation_s - self._excitation_at_change < FREEZE_EXCITATION_S:
             return
@@ -301,14 +330,38 @@ class HealthMonitor:
             latest.get("accelerometer_offset_mps2", 0.0),
         )
         if not self._loads or excitation_s > self._loads[-1][0]:
-            self._loads.append((excitation_s, load))
+            self._loads.append((excitation_s, load, self._road_load_sigma()))
         if self.road_load is None:
-            self.road_load = load
+            self._take_road_load(*self._loads[-1])
         elif channel.quiet:
             while len(self._loads) > 1 and self._loads[1][0] <= excitation_s - REFERENCE_LAG_S:
                 del self._loads[0]
-            if self._loads[0][0] <= excitation_s - REFERENCE_LAG_S:
-                self.road_load = self._loads[0][1]
+            excitation, *_ = candidate = self._loads[0]
+            if (
+                excitation <= excitation_s - REFERENCE_LAG_S
+                and excitation >= self._reference_excitation + REFERENCE_STEP_S
+            ):
+                self._take_road_load(*candidate)
+
+    def _road_load_sigma(self) -> np.ndarray:
+        """Standard deviations of the estimator's mass (kg) and C1 (N), from its 95 % intervals."""
+        return np.array(
+            [
+                (high - low) / (2 * 1.96)
+                for low, high in (self._ci95.get(n, (0.0, 0.0)) for n in ("mass_kg", "c1_n"))
+            ]
+        )
+
+    def _take_road_load(self, excitation_s: float, load: RoadLoad, sigma: np.ndarray) -> None:
+        """Judge by ``load`` from now on, and the calibration's samples by it too: a healthy level
+        calibrated under the previous reference would otherwise read as a change of the size of the
+        two references' difference."""
+        self.road_load = load
+        self._reference_excitation = excitation_s
+        channel = self.channels["force_balance"]
+        channel.parameter_sigma = sigma
+        if not channel.calibrating:
+            channel.recalibrate([self._force_residual(load, inputs) for inputs in self._calibration_inputs])
 
     def _force_sample(self, t: float) -> None:
         load, reference = self.road_load, self.reference_torque_nm
@@ -331,8 +384,8 @@ class HealthMonitor:
         accel, grade = self._instant["accel_mps2"], self._instant["grade"]
         if not (math.isfinite(accel) and math.isfinite(grade)):
             return
-        residual = force_balance_residual(
-            load,
+        inputs = ForceSample(
+            t,
             accel,
             speed,
             grade,
@@ -341,11 +394,34 @@ class HealthMonitor:
             rpm,
             reference,
             self.engine_inertia_kgm2,
-            self.config.driveline_efficiency,
-            self.config.wheel_rotating_mass_kg,
             self._latest.get("accelerometer_offset_mps2", 0.0),
         )
-        self.channels["force_balance"].add(t, residual, 0.1)
+        channel = self.channels["force_balance"]
+        if channel.calibrating:
+            self._calibration_inputs.append(inputs)
+        channel.add(*self._force_residual(load, inputs))
+
+    def _force_residual(self, load: RoadLoad, s: ForceSample) -> tuple[float, float, float, np.ndarray]:
+        """(t, residual, weight, sensitivity) of one force-balance sample under ``load``."""
+        config = self.config
+        residual = force_balance_residual(
+            load,
+            s.accel,
+            s.speed,
+            s.grade,
+            s.torque_pct,
+            s.friction_pct,
+            s.rpm,
+            s.reference_nm,
+            s.engine_inertia_kgm2,
+            config.driveline_efficiency,
+            config.wheel_rotating_mass_kg,
+            s.accel_offset_mps2,
+        )
+        sensitivity = force_balance_sensitivity(
+            s.accel, s.speed, s.grade, s.rpm, s.reference_nm, config.driveline_efficiency
+        )
+        return s.t, residual, 0.1, sensitivity
 
     # --- DM1 ----------------------------------------------------------------------------------
 

@@ -21,7 +21,7 @@ from fume_agent.health.detectors import (
     shewhart_threshold,
 )
 from fume_agent.health.dtc import DtcTracker
-from fume_agent.health.force_balance import force_balance_residual
+from fume_agent.health.force_balance import force_balance_residual, force_balance_sensitivity
 from fume_agent.health.fuel import BIN_SAMPLES, FuelMap
 from fume_agent.health.thermal import OilPressureLaw
 from fume_hil.j1939.dm1 import Dtc, Lamps, encode_dm1
@@ -150,6 +150,65 @@ def test_a_healthy_range_is_judged_from_its_edge_so_anywhere_inside_stays_quiet(
     assert not run(96.0, 95.0)
     (raised, *_) = run(96.0, 110.0)
     assert 42 < raised[2] <= 52  # after the edge is passed (t = 42 s), within ten blocks
+
+
+def test_recalibrating_under_a_new_model_moves_the_healthy_level_not_the_alarm():
+    """A reference that moved by 0.8 (a better-learned road load) re-judges the calibration's samples:
+    the channel then stays quiet on the new model's healthy level, where the old level would alarm,
+    and a real shift on top of it is still found."""
+    rng = np.random.default_rng(11)
+
+    def run(recalibrate: bool, shift: float) -> list:
+        emitted: list = []
+        channel = _channel(emitted)
+        t = np.arange(0.0, 200.0, 0.1)
+        noise = rng.standard_normal(t.size)
+        calibration = [(float(ti), float(ni), 0.1, None) for ti, ni in zip(t[:200], noise[:200], strict=True)]
+        for sample in calibration:
+            channel.add(*sample)
+        assert not channel.calibrating
+        if recalibrate:
+            channel.recalibrate([(ti, value - 0.8, weight, None) for ti, value, weight, _ in calibration])
+        for ti, ni in zip(t[200:], noise[200:], strict=True):
+            channel.add(float(ti), float(ni) - 0.8 + (shift if ti >= 100 else 0.0), 0.1)
+        return [s for s in emitted if s[0] == "test" and s[1] == 1.0]
+
+    assert not run(recalibrate=True, shift=0.0)
+    assert not run(recalibrate=False, shift=0.8)  # the old level hides the shift ...
+    assert run(recalibrate=False, shift=1.6)  # ... or reports the model's move as one
+    (raised, *_) = run(recalibrate=True, shift=0.8)
+    assert 100 <= raised[2] <= 130
+
+
+def test_a_block_far_from_the_calibrations_operating_point_weighs_less():
+    """With a parameter uncertain to 1 unit, a block whose sensitivity to it differs from the
+    calibration's by 3 has its healthy spread widened to sqrt(sigma² + 3²): the same offset scores less."""
+    emitted: list = []
+    channel = _channel(emitted, calibration_blocks=10)
+    rng = np.random.default_rng(2)
+    for i in range(100):
+        channel.add(i * 0.1, float(rng.normal(0.0, 0.3)), 0.1, np.array([0.0]))
+    channel.parameter_sigma = np.array([1.0])
+    sigma = channel.sigma
+    assert sigma is not None
+    for sensitivity, expected in ((0.0, sigma), (3.0, math.sqrt(sigma**2 + 9.0))):
+        for i in range(10):
+            channel.add(10.0 + i * 0.1, 2.0, 0.1, np.array([sensitivity]))
+        z = [s for s in emitted if s[0] == "residual/test"][-1][1]
+        assert z == pytest.approx((2.0 - channel.mean) / expected, rel=1e-9)
+
+
+def test_force_balance_sensitivity_is_the_residuals_change_per_kilogram_and_per_newton():
+    mass, reference, efficiency, rotating = 20_000.0, 2500.0, 0.97, 800.0
+    speed, rpm, accel, grade = 22.0, 1150.0, 0.2, 0.03
+    load = RoadLoad(mass, 1200.0, 5.0, 3.5)
+    args = (accel, speed, grade, 60.0, 8.0, rpm, reference, 3.0, efficiency, rotating)
+    base = force_balance_residual(load, *args)
+    heavier = force_balance_residual(RoadLoad(mass + 100.0, 1200.0, 5.0, 3.5), *args)
+    draggier = force_balance_residual(RoadLoad(mass, 1300.0, 5.0, 3.5), *args)
+    per_kg, per_n = force_balance_sensitivity(accel, speed, grade, rpm, reference, efficiency)
+    assert base - heavier == pytest.approx(100.0 * per_kg, rel=1e-9)
+    assert base - draggier == pytest.approx(100.0 * per_n, rel=1e-9)
 
 
 def test_force_balance_holds_the_accelerometer_offset_it_was_frozen_with():
