@@ -81,6 +81,10 @@ class AgentConfig:
     # thermostat regulates from 82 °C to fully open at 92 °C, then the viscous fan clutch engages above
     # 95 °C and holds it there; ET1 reads whole kelvin. The health monitor's over-temperature edge.
     coolant_regulated_max_c: float = 96.0
+    # The coolest it holds a warm engine at: the thermostat's start-to-open. Below it the thermostat is
+    # shut and only a long unfuelled descent cools the engine further, slowly, through the block; a
+    # thermostat stuck open takes it well below at speed. The under-temperature edge.
+    coolant_regulated_min_c: float = 82.0
     # Lighter regularisation than TVR's RMS-optimal default: a derivative that rounds off the
     # peaks after each shift is correlated with the tractive force and biases the mass high
     # (+3 % at α = 0.01 on the transient cycle, +0.6 % at 0.001); the extra noise only averages out.

@@ -107,6 +107,53 @@ class FrictionCurve:
             self._fit = None
 
 
+class SpeedMap:
+    """The engine's nominal friction (EEC3, whole percent) as a smooth function of engine speed, fitted
+    to every speed it has run at and forgetting none.
+
+    Nominal friction is the ECU's calibration, a fixed map: there is nothing to forget, and a window of
+    recent points is what goes wrong on a long cruise, when all of them sit at one speed and the fit
+    falls back to that speed's reported value, rounding error and all (up to half a percent of
+    reference torque, the size of a worn engine's extra friction). Each engine-speed bin holds its mean
+    and counts once in a quadratic fit over the bins, so an hour at one speed weighs as a minute does.
+    """
+
+    def __init__(self, bin_rpm: float = 25.0, min_bins: int = 8, min_spread_rpm: float = 300.0) -> None:
+        self.bin_rpm = bin_rpm
+        self.min_bins = min_bins
+        self.min_spread_rpm = min_spread_rpm
+        self._bins: dict[int, list[float]] = {}  # bin → [Σ rpm, Σ percent, count]
+        self._fit: tuple[float, float, float, float, float] | None = None
+        self._stale = False
+
+    def add(self, rpm: float, pct: float) -> None:
+        totals = self._bins.setdefault(int(rpm // self.bin_rpm), [0.0, 0.0, 0])
+        totals[0] += rpm
+        totals[1] += pct
+        totals[2] += 1
+        self._stale = True
+
+    def at(self, rpm: float) -> float:
+        """Friction at ``rpm``; the mean over the bins until they spread far enough for a fit."""
+        if self._stale:
+            self._refit()
+        if self._fit is not None:
+            a, b, c, low, high = self._fit
+            clamped = min(max(rpm, low), high)  # no extrapolation of a quadratic
+            return (a * clamped + b) * clamped + c
+        means = [total / count for _, total, count in self._bins.values()]
+        return math.fsum(means) / len(means) if means else 0.0
+
+    def _refit(self) -> None:
+        self._stale = False
+        bins = np.array(list(self._bins.values()))
+        rpm, pct = bins[:, 0] / bins[:, 2], bins[:, 1] / bins[:, 2]
+        if len(rpm) >= self.min_bins and float(np.ptp(rpm)) >= self.min_spread_rpm:
+            self._fit = (*_quadratic_fit(rpm, pct), float(rpm.min()), float(rpm.max()))
+        else:
+            self._fit = None
+
+
 def _quadratic_fit(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
     """Least-squares y ≈ a·x² + b·x + c, by the 3×3 normal equations on x centred and scaled (well
     conditioned for engine speeds, and a tenth of polyfit's cost on a few hundred points)."""

@@ -24,6 +24,7 @@ from tools.scoring import by_name
 
 FRICTION_ONSET_S = 400.0  # the HHDDT transient still has half its stops to come
 BSFC_ONSET_S = 1000.0  # VECTO regional: the map is learned, motorway bins included
+STUCK_OPEN_S = 500.0  # warm, and at speed: the radiator's full flow pulls the coolant down
 
 RUNS = {
     # name: (vehicle, cycle, scenario TOML or shipped name, duration)
@@ -40,6 +41,12 @@ RUNS = {
         None,
     ),
     "cooling": ("lmtv", "vecto_regional", "cooling_and_oil", 620.0),
+    "stuck_open": (
+        "lmtv",
+        "vecto_regional",
+        f"[[events]]\nkind = 'thermostat'\nat_s = {STUCK_OPEN_S}\nstate = 'stuck_open'\n",
+        900.0,
+    ),
     "healthy_mrap": ("mrap", "hhddt_transient", None, None),
 }
 
@@ -121,10 +128,9 @@ def test_dm1_round_trip_gives_the_engines_codes_with_spn_fmi_and_count(runs):
 
 def test_friction_increase_of_10_percent_is_detected_at_the_first_free_idle(runs):
     """The issue's floor is 60 s of driving; the engine-friction residual meets it when the truck stops
-    within that, and the force balance alone takes about 100 s of driving on VECTO regional (see the
-    benchmark), so
-    this asserts what the monitor does: the alarm within 20 s of standing at the first stop after onset
-    (1.5 s lag, 3 s of standing, then three 5 s blocks)."""
+    within that, and the force balance alone takes 110-160 s of driving on VECTO regional (see the
+    benchmark), so this asserts what the monitor does: the alarm within 20 s of standing at the first
+    stop after onset (1.5 s lag, 3 s of standing, then three 5 s blocks)."""
     run = runs["friction"]
     truth, health = run["truth"], run["health"]
     delay, driving, alarm = detection(truth, health, "friction", ("engine_friction", "force_balance"))
@@ -133,6 +139,18 @@ def test_friction_increase_of_10_percent_is_detected_at_the_first_free_idle(runs
     assert alarm == "engine_friction"
     assert standing[0] < FRICTION_ONSET_S + delay <= standing[0] + 20.0
     assert all(s.value == 0 for s in health.get("fuel_efficiency", []))  # friction is not the injectors
+
+
+def test_thermostat_stuck_open_is_found_below_the_regulated_band_and_only_then(runs):
+    """The under-temperature alarm is judged from the thermostat's start-to-open (82 °C), not from the
+    level it happened to calibrate at: the stuck thermostat takes the coolant below that at speed."""
+    run = runs["stuck_open"]
+    delay, driving, alarm = detection(run["truth"], run["health"], "thermostat", ("coolant_low",))
+    print(f"thermostat stuck open: alarm {alarm} after {delay:.0f} s ({driving:.0f} s of driving)")
+    assert alarm == "coolant_low" and delay <= 300.0
+    raised = next(s for s in run["health"]["coolant_low"] if s.value == 1.0)
+    assert raised.extra["onset_s"] >= STUCK_OPEN_S
+    assert not any(s.value for s in run["health"].get("coolant_high", []))
 
 
 def test_bsfc_degradation_of_5_percent_is_detected_within_300_s_of_driving(runs):

@@ -98,9 +98,7 @@ class AgentRun:
         )
         self.health = HealthMonitor(
             self.health_sink,
-            HealthConfig(
-                config.driveline_efficiency, config.wheel_rotating_mass_kg, config.coolant_regulated_max_c
-            ),
+            HealthConfig.of(config),
         )
         self.decoder = J1939Decoder(wanted=merge_wanted(WANTED_GROUPS, ECONOMY_GROUPS, HEALTH_GROUPS))
         self.decoder.raw_handlers[PGN_DM1] = self.health.on_dm1

@@ -11,7 +11,7 @@ then calibrated on the blocks that follow, then watched:
 | ``force_balance`` | EEC1 net torque less the frozen road load's | estimator's m, C1..C3 | wear, drag |
 | ``fuel_efficiency`` | LFE1 fuel rate over a learned speed × torque map | BSFC × power, by bin | injectors |
 | ``oil_pressure`` | EFL/P1 oil pressure over a learned pump law | log-linear | pump wear |
-| ``coolant_high`` / ``coolant_low`` | ET1 coolant temperature once warm | band top / level | thermostat |
+| ``coolant_high`` / ``coolant_low`` | ET1 coolant temperature once warm | band top / bottom | thermostat |
 
 Thresholds, for a stated false-alarm rate: every channel's CUSUM (k = 0.5, tuned to a shift of one
 block standard deviation) gets an in-control average run length of FALSE_ALARM_MARGIN times the test
@@ -47,8 +47,8 @@ from fume_agent.health.force_balance import (
 )
 from fume_agent.health.fuel import FuelMap
 from fume_agent.health.thermal import WARM_COOLANT_C, OilPressureLaw
-from fume_agent.pipeline import Estimate
-from fume_agent.signals import FrictionCurve, History
+from fume_agent.pipeline import AgentConfig, Estimate
+from fume_agent.signals import History, SpeedMap
 
 HORIZON_S = 7200.0  # the stated test horizon: two hours of driving
 FALSE_ALARM_MARGIN = 10.0  # ... and an in-control run length ten times that, all channels together
@@ -57,12 +57,12 @@ CUSUM_K = 0.5
 CHANNELS = (
     ChannelSpec("engine_friction", +1, block_s=5.0, unit="% ref torque", sigma_floor=0.1),
     ChannelSpec("force_balance", +1, block_s=10.0, unit="% ref torque", sigma_floor=0.3),
-    # A bin's factor is learned from ten seconds of it: transients there leave it a percent or two off.
-    ChannelSpec("fuel_efficiency", +1, block_s=10.0, unit="%", sigma_floor=2.0),
+    # A bin's factor is learned from ten seconds of it: transients there leave it a few percent off (up
+    # to +2.2 % for whole blocks at a motorway cruise's bins, an hour into the long-haul cycle).
+    ChannelSpec("fuel_efficiency", +1, block_s=10.0, unit="%", sigma_floor=3.0),
     ChannelSpec("oil_pressure", -1, block_s=20.0, unit="%", sigma_floor=2.0),
-    # Over-temperature is judged from the top of the regulated band (HealthConfig), which covers the
-    # load: what is left is ET1's resolution of a kelvin. Under-temperature from the calibrated level:
-    # a working thermostat holds the coolant within a few kelvin of it, more with the load.
+    # Both are judged from the regulated band's edges (HealthConfig), which cover the load: what is
+    # left is ET1's resolution of a kelvin above, and below a few kelvin of dips on long descents.
     ChannelSpec("coolant_high", +1, block_s=30.0, unit="K", sigma_floor=1.0, calibration_blocks=10),
     ChannelSpec("coolant_low", -1, block_s=30.0, unit="K", sigma_floor=2.5, calibration_blocks=10),
 )
@@ -72,11 +72,13 @@ CHANNELS = (
 # the reference is the estimator as it was REFERENCE_LAG_S of excitation earlier, and it moves only
 # while the detector sees nothing: the estimator keeps learning the aerodynamic split as the speeds
 # widen, but it also takes wear into C1 over time, which the lag and the hold keep out of the reference.
+# Each move re-judges the calibration's own samples under the new reference (and the friction map as
+# learned by then), so the healthy level moves with it; a block's spread widens with the reference's
+# mass and C1 uncertainty by how far its operating point is from the calibration's (see channel.py).
 FREEZE_EXCITATION_S = 150.0
 REFERENCE_LAG_S = 120.0
 REFERENCE_STEP_S = 10.0  # ... taken in steps of this much excitation: each re-judges the calibration
 MIN_SPEED_MPS = 3.0
-FRICTION_CURVE_POINTS = 2400  # EEC3 at 4 Hz: ten minutes of (speed, friction) pairs
 MIN_NET_TORQUE_PCT = 5.0  # driving, not coasting: on overrun the engine reports no indicated torque
 GUARD_S = 0.5
 SETTLE_S = 1.5
@@ -105,7 +107,6 @@ class ForceSample(NamedTuple):
     speed: float
     grade: float
     torque_pct: float
-    friction_pct: float
     rpm: float
     reference_nm: float
     engine_inertia_kgm2: float
@@ -116,8 +117,19 @@ class ForceSample(NamedTuple):
 class HealthConfig:
     driveline_efficiency: float
     wheel_rotating_mass_kg: float
-    # The top of the coolant's regulated band (see AgentConfig); None: the calibrated level only.
+    # The edges of the coolant's regulated band (see AgentConfig); None: the calibrated level only.
     coolant_regulated_max_c: float | None = None
+    coolant_regulated_min_c: float | None = None
+
+    @classmethod
+    def of(cls, config: AgentConfig) -> HealthConfig:
+        """The health monitor's share of the agent's installation."""
+        return cls(
+            config.driveline_efficiency,
+            config.wheel_rotating_mass_kg,
+            config.coolant_regulated_max_c,
+            config.coolant_regulated_min_c,
+        )
 
 
 class HealthMonitor:
@@ -126,7 +138,10 @@ class HealthMonitor:
         self.config = config
         self._emit_sample = emit
         thresholds = _thresholds()
-        edges = {"coolant_high": config.coolant_regulated_max_c}
+        edges = {
+            "coolant_high": config.coolant_regulated_max_c,
+            "coolant_low": config.coolant_regulated_min_c,
+        }
         self.channels = {
             spec.name: Channel(spec, CUSUM_K, thresholds[spec.name], self._emit, edges.get(spec.name))
             for spec in CHANNELS
@@ -137,8 +152,8 @@ class HealthMonitor:
         self.engine_rpm = History()
         self.friction_pct = History()
         # EEC3's friction comes in whole percent: at a given speed its rounding is a fixed error, so the
-        # force balance reads the curve through it instead (the idle residual's speed does not move).
-        self.friction_curve = FrictionCurve(keep=FRICTION_CURVE_POINTS)
+        # force balance reads the map through it instead (the idle residual's speed does not move).
+        self.friction_map = SpeedMap()
         self.shifting = History()
         self.unlocked = History()
         self.braking = History()
@@ -200,7 +215,7 @@ class HealthMonitor:
         if friction is not None:
             self.friction_pct.append(t, friction)
             if rpm is not None:
-                self.friction_curve.add(rpm, friction)
+                self.friction_map.add(rpm, friction)
 
     def _on_ec1(self, t: float, v: dict[str, float | None]) -> None:
         if v["EngineReferenceTorque"]:
@@ -378,8 +393,7 @@ class HealthMonitor:
         rpm = self.engine_rpm.mean(t - 0.05, t + 0.05)
         if pct is None or rpm is None:
             return
-        friction = self.friction_curve.at(rpm)
-        if pct - friction < MIN_NET_TORQUE_PCT:
+        if pct - self.friction_map.at(rpm) < MIN_NET_TORQUE_PCT:
             return
         accel, grade = self._instant["accel_mps2"], self._instant["grade"]
         if not (math.isfinite(accel) and math.isfinite(grade)):
@@ -390,7 +404,6 @@ class HealthMonitor:
             speed,
             grade,
             pct,
-            friction,
             rpm,
             reference,
             self.engine_inertia_kgm2,
@@ -410,7 +423,7 @@ class HealthMonitor:
             s.speed,
             s.grade,
             s.torque_pct,
-            s.friction_pct,
+            self.friction_map.at(s.rpm),  # the map as learned so far, also for the calibration's samples
             s.rpm,
             s.reference_nm,
             s.engine_inertia_kgm2,

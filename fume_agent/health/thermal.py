@@ -10,8 +10,8 @@ Coolant: once warm, the thermostat and then the fan clutch hold the coolant in a
 thermostat regulates proportionally, so the coolant sits near its opening temperature at light load
 and climbs toward full opening (and the fan's engagement) as the load rises. The residual is the
 coolant temperature in kelvin, judged upward from the top of that band (a thermostat stuck closed or a
-clogged radiator runs past it) and downward from the level learned after warm-up (stuck open, it
-falls below that at speed).
+clogged radiator runs past it) and downward from its bottom, the thermostat's start-to-open (stuck
+open, it falls below that at speed; a healthy one only dips toward it on a long unfuelled descent).
 """
 
 from __future__ import annotations

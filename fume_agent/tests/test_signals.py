@@ -4,7 +4,7 @@ import random
 import numpy as np
 import pytest
 
-from fume_agent.signals import FrictionCurve, History
+from fume_agent.signals import FrictionCurve, History, SpeedMap
 
 
 def test_change_only_history_answers_like_the_full_one():
@@ -48,3 +48,22 @@ def test_friction_curve_read_between_reports_is_the_fit_to_the_latest_points():
         if k % rng.randint(1, 4) == 0:  # read as the pipeline does: sometimes, several times in a row
             for probe in (600.0, 1234.5, 2600.0):
                 assert curve.at(probe) == pytest.approx(from_scratch(points, probe), abs=1e-9), (k, probe)
+
+
+def test_speed_map_keeps_the_fit_through_an_hour_at_one_speed():
+    """Whole-percent reports of a linear friction: after the whole speed range, an hour at 2080 rpm
+    (reported 11 %, 0.48 % above the 10.52 % it is) leaves the map where it was, where a window of
+    recent points ends at the reported value."""
+    exact = lambda rpm: 5.0 + 0.004 * (rpm - 700.0)  # noqa: E731
+    speed_map, window = SpeedMap(), FrictionCurve(keep=2400)
+    for rpm in np.linspace(700.0, 2500.0, 400):
+        for curve in (speed_map, window):
+            curve.add(float(rpm), float(round(exact(rpm))))
+    before = speed_map.at(2080.0)
+    assert before == pytest.approx(exact(2080.0), abs=0.12)
+    for _ in range(14_400):  # EEC3 at 4 Hz for an hour
+        for curve in (speed_map, window):
+            curve.add(2080.0, float(round(exact(2080.0))))
+    assert speed_map.at(2080.0) == pytest.approx(before, abs=0.02)
+    assert window.at(2080.0) == round(exact(2080.0))
+    assert speed_map.at(1200.0) == pytest.approx(exact(1200.0), abs=0.15)

@@ -114,9 +114,7 @@ class Chain:
     def __init__(self) -> None:
         config = installation("lmtv")
         self.decoder = J1939Decoder(wanted=merge_wanted(WANTED_GROUPS, ECONOMY_GROUPS, HEALTH_GROUPS))
-        self.health = HealthMonitor(
-            lambda *sample: None, HealthConfig(config.driveline_efficiency, config.wheel_rotating_mass_kg)
-        )
+        self.health = HealthMonitor(lambda *sample: None, HealthConfig.of(config))
         self.economy = EconomyMonitor(config.driveline_efficiency, lambda advice: None)
         self.decoder.raw_handlers[PGN_DM1] = self.health.on_dm1
         self.pipeline = Pipeline(self._emit, config)

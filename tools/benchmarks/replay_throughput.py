@@ -81,9 +81,7 @@ def main(argv: list[str] | None = None) -> int:
             decoder = J1939Decoder(wanted=merge_wanted(WANTED_GROUPS, ECONOMY_GROUPS, HEALTH_GROUPS))
             health = HealthMonitor(
                 lambda *sample: None,
-                HealthConfig(
-                    config.driveline_efficiency, config.wheel_rotating_mass_kg, config.coolant_regulated_max_c
-                ),
+                HealthConfig.of(config),
             )
             economy = EconomyMonitor(config.driveline_efficiency, lambda advice: None)
             decoder.raw_handlers[PGN_DM1] = health.on_dm1
