@@ -23,7 +23,9 @@ def run_cases(
                 results.append(future.result())
                 name = results[-1]["case"]
             except subprocess.CalledProcessError as err:  # one broken case must not hide the others
-                name = f"{futures[future]} FAILED: {err.stderr.decode(errors='replace').strip()[-300:]}"
+                # record_afap captures text, a bare subprocess.run bytes
+                stderr = err.stderr.decode(errors="replace") if isinstance(err.stderr, bytes) else err.stderr
+                name = f"{futures[future]} FAILED: {(stderr or '').strip()[-300:]}"
             elapsed = time.perf_counter() - started
             print(f"  {label} [{done}/{len(cases)}] {name}  ({elapsed:.0f} s)", file=sys.stderr, flush=True)
     return sorted(results, key=lambda r: str(r["case"]))
