@@ -1,9 +1,11 @@
-"""Time-indexed history of decoded signals, for lookups at the (lagged) instants the estimators work on."""
+"""Time-indexed history of decoded signals, for lookups at the (lagged) instants the estimators work on,
+and engine friction (EEC3) as a smooth function of engine speed."""
 
 from __future__ import annotations
 
 import bisect
 import math
+from abc import ABC, abstractmethod
 from collections import deque
 
 import numpy as np
@@ -61,7 +63,31 @@ class History:
         return any(value > threshold for value in self.values[i:j])
 
 
-class FrictionCurve:
+class _SpeedFit(ABC):
+    """A quadratic in engine speed, refitted on reading when its points changed and never read beyond
+    the speeds it was fitted on; before it has a fit, what the subclass says instead."""
+
+    _fit: tuple[float, float, float, float, float] | None  # a, b, c, lowest rpm, highest rpm
+    _stale: bool
+
+    def at(self, rpm: float) -> float:
+        """Friction at ``rpm``, in percent of reference torque."""
+        if self._stale:
+            self._refit()
+        if self._fit is None:
+            return self._unfitted()
+        a, b, c, low, high = self._fit
+        clamped = min(max(rpm, low), high)  # no extrapolation of a quadratic
+        return (a * clamped + b) * clamped + c
+
+    @abstractmethod
+    def _refit(self) -> None: ...
+
+    @abstractmethod
+    def _unfitted(self) -> float: ...
+
+
+class FrictionCurve(_SpeedFit):
     """Engine friction (percent of reference torque) as a smooth function of engine speed.
 
     EEC3 reports nominal friction in whole percent four times a second: at the wheels of a low gear
@@ -88,14 +114,8 @@ class FrictionCurve:
         """The (rpm, percent) pairs the curve is fitted to, oldest first."""
         return list(zip(self._rpm, self._pct, strict=True))
 
-    def at(self, rpm: float) -> float:
-        """Friction at ``rpm``; the mean of what was reported until the fit has enough spread."""
-        if self._stale:
-            self._refit()
-        if self._fit is not None:
-            a, b, c, low, high = self._fit
-            clamped = min(max(rpm, low), high)  # no extrapolation of a quadratic
-            return (a * clamped + b) * clamped + c
+    def _unfitted(self) -> float:
+        """The mean of what was reported, until the fit has enough spread."""
         return math.fsum(self._pct) / len(self._pct) if self._pct else 0.0
 
     def _refit(self) -> None:
@@ -107,7 +127,7 @@ class FrictionCurve:
             self._fit = None
 
 
-class SpeedMap:
+class SpeedMap(_SpeedFit):
     """The engine's nominal friction (EEC3, whole percent) as a smooth function of engine speed, fitted
     to every speed it has run at and forgetting none.
 
@@ -133,14 +153,8 @@ class SpeedMap:
         totals[2] += 1
         self._stale = True
 
-    def at(self, rpm: float) -> float:
-        """Friction at ``rpm``; the mean over the bins until they spread far enough for a fit."""
-        if self._stale:
-            self._refit()
-        if self._fit is not None:
-            a, b, c, low, high = self._fit
-            clamped = min(max(rpm, low), high)  # no extrapolation of a quadratic
-            return (a * clamped + b) * clamped + c
+    def _unfitted(self) -> float:
+        """The mean over the bins, until they spread far enough for a fit."""
         means = [total / count for _, total, count in self._bins.values()]
         return math.fsum(means) / len(means) if means else 0.0
 
