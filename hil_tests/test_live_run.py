@@ -4,11 +4,26 @@ from __future__ import annotations
 
 import time
 
+from fume_hil.streams import Sample
 from tools.processes import AGENT_DRAIN_S, AGENT_READY_S, running, wait_for
 from tools.rrd import entity_rows
 from tools.scoring import score
 
 CYCLE_S = 120.0
+
+
+def assert_live_estimates_meet_floors(
+    truth: dict[str, list[Sample]], estimates: dict[str, list[Sample]], cycle_s: float
+) -> None:
+    """A live run's floors, on any bus: truth at 10 Hz, mass and grade accuracy, no estimate gap over a
+    second, and estimates for the whole cycle."""
+    assert len(truth["speed_mps"]) >= 10 * cycle_s * 0.95, "truth must arrive at >= 10 Hz"
+    result = score(truth, estimates, live=True)
+    print(result.describe())
+    assert abs(result.final_mass_error_pct) <= 5.0
+    assert result.grade_rms_pct <= 1.0
+    assert result.max_estimate_gap_s <= 1.0
+    assert estimates["mass_kg"][-1].t_wall - estimates["mass_kg"][0].t_wall >= cycle_s - 10
 
 
 def test_live_run_meets_accuracy_floors(bench, hub, tmp_path):
@@ -28,13 +43,7 @@ def test_live_run_meets_accuracy_floors(bench, hub, tmp_path):
 
     truth = {name: hub.samples("truth", name) for name in ("mass_kg", "grade", "speed_mps")}
     estimates = {name: hub.samples("estimate", name) for name in ("mass_kg", "grade", "accel_mps2")}
-    assert len(truth["speed_mps"]) >= 10 * CYCLE_S * 0.95, "truth must arrive at >= 10 Hz"
-    result = score(truth, estimates, live=True)
-    print(result.describe())
-    assert abs(result.final_mass_error_pct) <= 5.0
-    assert result.grade_rms_pct <= 1.0
-    assert result.max_estimate_gap_s <= 1.0
-    assert estimates["mass_kg"][-1].t_wall - estimates["mass_kg"][0].t_wall >= CYCLE_S - 10
+    assert_live_estimates_meet_floors(truth, estimates, CYCLE_S)
 
     agent_rows = entity_rows(tmp_path / "agent.rrd")
     emulator_rows = entity_rows(tmp_path / "emulator.rrd")

@@ -25,6 +25,7 @@ from fume_hil.j1939.ids import PGN_ADDRESS_CLAIMED, PGN_DM1, PGN_TP_CM, PGN_TP_D
 from fume_hil.j1939.name import Name
 from fume_hil.j1939.transport import BamReceiver
 from fume_hil.streams import read_jsonl
+from hil_tests.test_live_run import assert_live_estimates_meet_floors
 from tools import socketcan_bench, vcan_vm
 from tools.scoring import by_name, score
 
@@ -133,13 +134,7 @@ def test_agent_on_socketcan_meets_accuracy_floors(vcan_run: VcanRun) -> None:
     truth = by_name(read_jsonl(vcan_run.out / "truth.jsonl"))
     estimates = by_name(read_jsonl(vcan_run.out / "estimates.jsonl"))
     print((vcan_run.out / "agent.log").read_text())
-    assert len(truth["speed_mps"]) >= 10 * CYCLE_S * 0.95, "truth must arrive at >= 10 Hz"
-    result = score(truth, estimates, live=True)
-    print(result.describe())
-    assert abs(result.final_mass_error_pct) <= 5.0
-    assert result.grade_rms_pct <= 1.0
-    assert result.max_estimate_gap_s <= 1.0
-    assert estimates["mass_kg"][-1].t_wall - estimates["mass_kg"][0].t_wall >= CYCLE_S - 10
+    assert_live_estimates_meet_floors(truth, estimates, CYCLE_S)
 
 
 def test_kernel_j1939_stack_received_what_the_emulator_sent(vcan_run: VcanRun) -> None:
