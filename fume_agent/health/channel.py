@@ -65,6 +65,9 @@ class BlockAccumulator:
         self._start: float | None = None
 
     def add(self, t: float, value: float, weight_s: float, sensitivity: np.ndarray | None) -> Block | None:
+        """The block this sample completes, if it does; a sample that is not a finite number is left out."""
+        if not math.isfinite(value):
+            return None
         if self._start is None:
             self._start = t
         self._sum += value * weight_s
@@ -121,8 +124,6 @@ class Channel:
     def add(self, t: float, value: float, weight_s: float, sensitivity: np.ndarray | None = None) -> None:
         """One residual sample worth ``weight_s`` seconds of qualifying operation, with its sensitivity to
         each model parameter (residual units per parameter unit) where the model has uncertain ones."""
-        if not math.isfinite(value):
-            return
         block = self._blocks.add(t, value, weight_s, sensitivity)
         if block is not None:
             self._on_block(block)
@@ -132,11 +133,9 @@ class Channel:
         the calibration's samples, (t, value, weight_s, sensitivity) as re-evaluated under the new model,
         replace the old ones, so that the healthy level is the new model's at the same operating points."""
         accumulator = BlockAccumulator(self.spec.block_s)
-        blocks = [
-            b for b in (accumulator.add(*sample) for sample in samples if math.isfinite(sample[1])) if b
-        ]
+        blocks = [b for b in (accumulator.add(*sample) for sample in samples) if b]
         if len(blocks) >= self.spec.calibration_blocks:
-            self._calibrate(blocks[: self.spec.calibration_blocks], blocks[-1].end, announce=False)
+            self._calibrate(blocks[: self.spec.calibration_blocks])
 
     def restart(self) -> None:
         """The model was re-learned (a payload change, say): calibrate again, drop any alarm."""
@@ -149,7 +148,7 @@ class Channel:
         self._state = CusumState()
         self._starts.clear()
 
-    def _calibrate(self, blocks: list[Block], end: float, announce: bool = True) -> None:
+    def _calibrate(self, blocks: list[Block]) -> None:
         spec = self.spec
         values = np.array([b.mean for b in blocks])
         sensitivities = [b.sensitivity for b in blocks if b.sensitivity is not None]
@@ -161,20 +160,19 @@ class Channel:
             level = spec.direction * max(spec.direction * level, spec.direction * self.healthy_edge)
         self.mean = level
         self.sigma = max(float(values.std(ddof=1)), spec.sigma_floor)
-        if announce:
-            self._emit(
-                f"calibration/{spec.name}",
-                self.mean,
-                end,
-                {"sigma": self.sigma, "unit": spec.unit, "h": self.h, "k": self.k},
-            )
 
     def _on_block(self, block: Block) -> None:
         spec = self.spec
         if self.mean is None:
             self._calibration.append(block)
             if len(self._calibration) >= spec.calibration_blocks:
-                self._calibrate(self._calibration, block.end)
+                self._calibrate(self._calibration)
+                self._emit(
+                    f"calibration/{spec.name}",
+                    self.mean,
+                    block.end,
+                    {"sigma": self.sigma, "unit": spec.unit, "h": self.h, "k": self.k},
+                )
             return
         assert self.sigma is not None
         z = spec.direction * (block.mean - self.mean) / self._block_sigma(block.sensitivity)

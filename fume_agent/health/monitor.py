@@ -351,21 +351,14 @@ class HealthMonitor:
         elif channel.quiet:
             while len(self._loads) > 1 and self._loads[1][0] <= excitation_s - REFERENCE_LAG_S:
                 del self._loads[0]
-            excitation, *_ = candidate = self._loads[0]
-            if (
-                excitation <= excitation_s - REFERENCE_LAG_S
-                and excitation >= self._reference_excitation + REFERENCE_STEP_S
-            ):
-                self._take_road_load(*candidate)
+            lagged = self._loads[0]
+            if self._reference_excitation + REFERENCE_STEP_S <= lagged[0] <= excitation_s - REFERENCE_LAG_S:
+                self._take_road_load(*lagged)
 
     def _road_load_sigma(self) -> np.ndarray:
         """Standard deviations of the estimator's mass (kg) and C1 (N), from its 95 % intervals."""
-        return np.array(
-            [
-                (high - low) / (2 * 1.96)
-                for low, high in (self._ci95.get(n, (0.0, 0.0)) for n in ("mass_kg", "c1_n"))
-            ]
-        )
+        widths = [high - low for low, high in (self._ci95.get(n, (0.0, 0.0)) for n in ("mass_kg", "c1_n"))]
+        return np.array(widths) / (2 * 1.96)
 
     def _take_road_load(self, excitation_s: float, load: RoadLoad, sigma: np.ndarray) -> None:
         """Judge by ``load`` from now on, and the calibration's samples by it too: a healthy level
