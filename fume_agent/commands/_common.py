@@ -12,17 +12,11 @@ from pathlib import Path
 import can
 
 from fume_agent import checkpoint
+from fume_agent.chain import AgentChain
 from fume_agent.checkpoint import CheckpointWriter
-from fume_agent.decoder import J1939Decoder
-from fume_agent.economy.monitor import WANTED_GROUPS as ECONOMY_GROUPS
-from fume_agent.economy.monitor import EconomyMonitor
-from fume_agent.health import WANTED_GROUPS as HEALTH_GROUPS
-from fume_agent.health import HealthConfig, HealthMonitor, merge_wanted
 from fume_agent.installations import installation
 from fume_agent.outputs import AdviceSink, EstimateSink, HealthSink
-from fume_agent.pipeline import WANTED_GROUPS, Estimate, Pipeline
 from fume_agent.sources import SourceWatch
-from fume_hil.j1939.ids import PGN_DM1
 from fume_hil.streams import StreamPublisher, add_zenoh_arguments, open_session_from_args
 from fume_hil.viz import RerunLog, add_rerun_arguments
 
@@ -92,19 +86,14 @@ class AgentRun:
             self.sink.rerun,
             quiet=args.quiet,
         )
-        self.economy = EconomyMonitor(config.driveline_efficiency, self.advice)
         self.health_sink = HealthSink(
             StreamPublisher(args.vehicle_id, "health", self.session, args.health), self.sink.rerun
         )
-        self.health = HealthMonitor(
-            self.health_sink,
-            HealthConfig.of(config),
-        )
-        self.decoder = J1939Decoder(wanted=merge_wanted(WANTED_GROUPS, ECONOMY_GROUPS, HEALTH_GROUPS))
-        self.decoder.raw_handlers[PGN_DM1] = self.health.on_dm1
+        self.chain = AgentChain(config, self.sink, self.advice, self.health_sink)
+        self.decoder, self.pipeline = self.chain.decoder, self.chain.pipeline
+        self.economy, self.health = self.chain.economy, self.chain.health
         self.decoder.on_suspicious = self._flag_suspicious
         self._flagged_at: dict[str, float] = {}
-        self.pipeline = Pipeline(self._emit, config)
         self.sources = SourceWatch(self._source_changed)
         self.quiet = args.quiet
         self.vehicle = args.vehicle
@@ -128,11 +117,6 @@ class AgentRun:
             "suspicious_traffic", float(self.decoder.count(reason)), t, {"reason": reason, "t_ref": t}
         )
 
-    def _emit(self, estimate: Estimate) -> None:
-        self.sink(estimate)
-        self.economy.on_estimate(estimate)
-        self.health.on_estimate(estimate)
-
     def _source_changed(self, name: str, value: float, t: float, extra: dict[str, object]) -> None:
         self.health_sink(name, value, t, extra)
         if not self.quiet:
@@ -141,18 +125,13 @@ class AgentRun:
 
     def consume(self, frames: Iterable[can.Message | None]) -> None:
         """``None`` in ``frames``: the bus had nothing to read (live), a moment to look for silent sources."""
-        decoder, pipeline, economy, health = self.decoder, self.pipeline, self.economy, self.health
-        sources = self.sources
+        feed, sources = self.chain.feed, self.sources
         for frame in frames:
             if frame is None:
                 sources.on_idle()
                 continue
             sources.on_frame(frame)
-            group = decoder.feed(frame)
-            if group is not None:
-                pipeline.on_group(group)
-                economy.on_group(group)
-                health.on_group(group)
+            feed(frame)
             if self.checkpoints is not None and frame.timestamp - self._checkpoint_t >= checkpoint.INTERVAL_S:
                 self._checkpoint_t = frame.timestamp
                 self._save_checkpoint()
@@ -165,9 +144,8 @@ class AgentRun:
         """``complete=False`` (the input turned out bad half-way): the output files are removed, not
         put in place, and there is no summary (the last checkpoint written stays as it was)."""
         if complete:
-            self.pipeline.finish()
+            self.trip = self.chain.finish()
             self._save_checkpoint()
-            self.trip = self.economy.finish()
             self.advice.summary(self.trip, self.economy.last_t)
         if self.checkpoints is not None:
             self.checkpoints.close()

@@ -29,15 +29,10 @@ from pathlib import Path
 import can
 
 from fume_agent.bus_input import recorded_frames
-from fume_agent.decoder import J1939Decoder
-from fume_agent.economy.monitor import WANTED_GROUPS as ECONOMY_GROUPS
-from fume_agent.economy.monitor import EconomyMonitor
-from fume_agent.health import WANTED_GROUPS as HEALTH_GROUPS
-from fume_agent.health import HealthConfig, HealthMonitor, merge_wanted
+from fume_agent.chain import AgentChain
 from fume_agent.installations import installation
-from fume_agent.pipeline import WANTED_GROUPS, Estimate, Pipeline
 from fume_hil.j1939 import frame_id
-from fume_hil.j1939.ids import PGN_ADDRESS_CLAIMED, PGN_DM1, PGN_TP_CM, PGN_TP_DT
+from fume_hil.j1939.ids import PGN_ADDRESS_CLAIMED, PGN_TP_CM, PGN_TP_DT
 from fume_hil.j1939.transport import MAX_BAM_SESSIONS
 from tools.processes import record_afap
 
@@ -108,33 +103,6 @@ MUTATIONS: dict[str, Mutation] = {
 WEIGHTS = {name: 130 if name == "intact" else 4 for name in MUTATIONS}  # 30 % mutated
 
 
-class Chain:
-    """The agent as ``fume-agent replay`` runs it, without its sinks."""
-
-    def __init__(self) -> None:
-        config = installation("lmtv")
-        self.decoder = J1939Decoder(wanted=merge_wanted(WANTED_GROUPS, ECONOMY_GROUPS, HEALTH_GROUPS))
-        self.health = HealthMonitor(lambda *sample: None, HealthConfig.of(config))
-        self.economy = EconomyMonitor(config.driveline_efficiency, lambda advice: None)
-        self.decoder.raw_handlers[PGN_DM1] = self.health.on_dm1
-        self.pipeline = Pipeline(self._emit, config)
-
-    def _emit(self, estimate: Estimate) -> None:
-        self.economy.on_estimate(estimate)
-        self.health.on_estimate(estimate)
-
-    def feed(self, frame: can.Message) -> None:
-        group = self.decoder.feed(frame)
-        if group is not None:
-            self.pipeline.on_group(group)
-            self.economy.on_group(group)
-            self.health.on_group(group)
-
-    def finish(self) -> None:
-        self.pipeline.finish()
-        self.economy.finish()
-
-
 def _rss_mb() -> float:
     with open("/proc/self/statm") as statm:
         return int(statm.read().split()[1]) * resource.getpagesize() / 1e6
@@ -169,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
         record_afap(log, "--cycle", "hhddt_transient", "--duration", str(args.duration))
         seeds = list(recorded_frames(log))
 
-    baseline = Chain()
+    baseline = AgentChain(installation("lmtv"))
     started = time.process_time()
     for frame in _seeds(seeds, args.frames):
         baseline.feed(frame)
@@ -178,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
 
     rng = random.Random(args.seed)
     names, weights = list(MUTATIONS), [WEIGHTS[name] for name in MUTATIONS]
-    chain = Chain()
+    chain = AgentChain(installation("lmtv"))
     applied: Counter[str] = Counter()
     escaped: Counter[str] = Counter()
     first_traceback = ""

@@ -22,14 +22,10 @@ from collections.abc import Callable
 from pathlib import Path
 
 from fume_agent.bus_input import recorded_frames
+from fume_agent.chain import AgentChain
 from fume_agent.decoder import J1939Decoder
-from fume_agent.economy.monitor import WANTED_GROUPS as ECONOMY_GROUPS
-from fume_agent.economy.monitor import EconomyMonitor
-from fume_agent.health import WANTED_GROUPS as HEALTH_GROUPS
-from fume_agent.health import HealthConfig, HealthMonitor, merge_wanted
 from fume_agent.installations import installation
-from fume_agent.pipeline import WANTED_GROUPS, Estimate, Pipeline
-from fume_hil.j1939.ids import PGN_DM1
+from fume_agent.pipeline import WANTED_GROUPS, Pipeline
 from tools.processes import record_afap
 
 
@@ -77,29 +73,11 @@ def main(argv: list[str] | None = None) -> int:
             return decoder.counters["frames"]
 
         def with_monitors() -> int:
-            config = installation("lmtv")
-            decoder = J1939Decoder(wanted=merge_wanted(WANTED_GROUPS, ECONOMY_GROUPS, HEALTH_GROUPS))
-            health = HealthMonitor(
-                lambda *sample: None,
-                HealthConfig.of(config),
-            )
-            economy = EconomyMonitor(config.driveline_efficiency, lambda advice: None)
-            decoder.raw_handlers[PGN_DM1] = health.on_dm1
-
-            def emit(estimate: Estimate) -> None:
-                economy.on_estimate(estimate)
-                health.on_estimate(estimate)
-
-            pipeline = Pipeline(emit, config)
+            chain = AgentChain(installation("lmtv"))
             for frame in recorded_frames(log):
-                group = decoder.feed(frame)
-                if group is not None:
-                    pipeline.on_group(group)
-                    economy.on_group(group)
-                    health.on_group(group)
-            pipeline.finish()
-            economy.finish()
-            return decoder.counters["frames"]
+                chain.feed(frame)
+            chain.finish()
+            return chain.decoder.counters["frames"]
 
         read = _timed("read the log (baseline)", read_only, args.repeat)
         decode = _timed("read + J1939 decode", read_and_decode, args.repeat)
