@@ -1,5 +1,8 @@
 """Checkpoints of what the agent has learned (``fume-agent run --checkpoint FILE``), so that an agent
-killed and started again knows the vehicle's mass at once instead of learning it from scratch.
+killed and started again knows the vehicle's mass at once instead of learning it from scratch, and its
+health monitor judges from the first block instead of learning and calibrating for a quarter of an
+hour (fume_agent/health/learned.py). Version 1 files, from before the health monitor was kept, resume
+the estimators alone.
 
 The file is JSON (plain numbers, nothing executable: a checkpoint from elsewhere is data, not code),
 written by a background thread under a temporary name, flushed to disk and renamed over the old one,
@@ -13,23 +16,31 @@ import os
 import threading
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
-
-import numpy as np
+from typing import Any, NamedTuple
 
 from fume_agent.estimators.mass import ParameterState
 from fume_agent.estimators.offset import InclinometerOffset, OrientationCheck
 from fume_agent.estimators.payload import FILTER_KINDS
+from fume_agent.health import learned as health_learned
+from fume_agent.health.learned import HealthLearned
+from fume_agent.health.monitor import CHANNELS
 from fume_agent.pipeline import LearnedState
+from fume_agent.state_json import finite_array
 from fume_hil.atomic import partial_path
 from fume_hil.errors import InputError
 
 FORMAT = "fume-agent-checkpoint"
-VERSION = 1
-INTERVAL_S = 1.0  # of frame time between checkpoints
+VERSION = 2
+READS = (1, 2)
+INTERVAL_S = 1.0  # of frame time, and of wall time, between checkpoints
 
 
-def to_json(learned: LearnedState, vehicle: str) -> dict[str, Any]:
+class Checkpoint(NamedTuple):
+    pipeline: LearnedState
+    health: HealthLearned | None  # None: a version 1 file
+
+
+def to_json(learned: LearnedState, vehicle: str, health: HealthLearned | None = None) -> dict[str, Any]:
     filters = {
         kind: {
             "theta": state.theta.tolist(),
@@ -55,16 +66,18 @@ def to_json(learned: LearnedState, vehicle: str) -> dict[str, Any]:
         "friction_points": learned.friction_points,
         "inclinometer": asdict(learned.inclinometer),
         "orientation": asdict(learned.orientation),
+        "health": None if health is None else health_learned.to_json(health),
     }
 
 
-def from_json(body: Any, vehicle: str, where: str) -> LearnedState:
+def from_json(body: Any, vehicle: str, where: str) -> Checkpoint:
     """The learned state in a checkpoint; InputError naming ``where`` and the field when it is not one
     for this installation."""
     if not isinstance(body, dict) or body.get("format") != FORMAT:
         raise InputError(where, f"not a {FORMAT} file")
-    if body.get("version") != VERSION:
-        raise InputError(where, f"version {body.get('version')!r}, this agent reads version {VERSION}")
+    version = body.get("version")
+    if version not in READS:
+        raise InputError(where, f"version {version!r}, this agent reads versions {READS[0]} to {READS[-1]}")
     if body.get("vehicle") != vehicle:
         raise InputError(where, f"vehicle: checkpoint is for {body.get('vehicle')!r}, not {vehicle!r}")
     field = "filters"
@@ -74,15 +87,15 @@ def from_json(body: Any, vehicle: str, where: str) -> LearnedState:
             field = f"filters.{kind}"
             if kind not in FILTER_KINDS:
                 raise ValueError(f"unknown filter kind {kind!r}")
-            theta = _finite(entry["theta"], (5,))
+            theta = finite_array(entry["theta"], (5,))
             state = ParameterState(
                 theta,
-                _finite(entry["covariance"], (5, 5)),
+                finite_array(entry["covariance"], (5, 5)),
                 float(entry["noise_var"]),
                 int(entry["accepted"]),
                 float(entry["log_likelihood"]),
             )
-            filters[kind] = (state, _finite(entry["drift"], (5,)), int(entry["changes"]))
+            filters[kind] = (state, finite_array(entry["drift"], (5,)), int(entry["changes"]))
         field = "filters"
         if filters and set(filters) != set(FILTER_KINDS):
             raise ValueError(f"expected one of each of {', '.join(FILTER_KINDS)}")
@@ -91,7 +104,7 @@ def from_json(body: Any, vehicle: str, where: str) -> LearnedState:
         if joint_grade not in (True, False, None) or (joint_grade is None) != (not filters):
             raise ValueError("joint_grade and filters disagree")
         torque = body["reference_torque_nm"]
-        return LearnedState(
+        pipeline = LearnedState(
             joint_grade=joint_grade,
             filters=filters,
             samples=int(body["samples"]),
@@ -104,16 +117,16 @@ def from_json(body: Any, vehicle: str, where: str) -> LearnedState:
         )
     except (KeyError, TypeError, ValueError) as err:
         raise InputError(where, f"{field}: missing or malformed ({err!s})") from None
+    if version == 1 or body.get("health") is None:
+        return Checkpoint(pipeline, None)
+    try:
+        health = health_learned.from_json(body["health"], tuple(spec.name for spec in CHANNELS))
+    except ValueError as err:
+        raise InputError(where, str(err)) from None
+    return Checkpoint(pipeline, health)
 
 
-def _finite(values: Any, shape: tuple[int, ...]) -> np.ndarray:
-    array = np.asarray(values, dtype=float)
-    if array.shape != shape or not np.all(np.isfinite(array)):
-        raise ValueError(f"expected {shape} finite numbers")
-    return array
-
-
-def load(path: Path, vehicle: str) -> LearnedState | None:
+def load(path: Path, vehicle: str) -> Checkpoint | None:
     """The checkpoint at ``path``; None when there is none yet (a first start)."""
     try:
         text = path.read_text(encoding="utf-8")

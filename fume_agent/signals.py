@@ -7,8 +7,11 @@ import bisect
 import math
 from abc import ABC, abstractmethod
 from collections import deque
+from typing import Any
 
 import numpy as np
+
+from fume_agent.state_json import finite_array, finite_number
 
 
 class History:
@@ -145,6 +148,22 @@ class SpeedMap(_SpeedFit):
         self._bins: dict[int, list[float]] = {}  # bin → [Σ rpm, Σ percent, count]
         self._fit: tuple[float, float, float, float, float] | None = None
         self._stale = False
+
+    def to_json(self) -> dict[str, Any]:
+        return {"bin_rpm": self.bin_rpm, "bins": [[key, *totals] for key, totals in self._bins.items()]}
+
+    @classmethod
+    def from_json(cls, body: dict[str, Any]) -> SpeedMap:
+        """The map :meth:`to_json` wrote; ValueError when it is not one."""
+        speed_map = cls(bin_rpm=finite_number(body["bin_rpm"]))
+        if speed_map.bin_rpm <= 0:
+            raise ValueError("bin_rpm must be positive")
+        for key, rpm, pct, count in finite_array(body["bins"], (None, 4)).tolist():
+            if count < 1 or int(key) != key:
+                raise ValueError("a bin needs a whole-number key and at least one sample")
+            speed_map._bins[int(key)] = [rpm, pct, int(count)]
+        speed_map._stale = bool(speed_map._bins)
+        return speed_map
 
     def add(self, rpm: float, pct: float) -> None:
         totals = self._bins.setdefault(int(rpm // self.bin_rpm), [0.0, 0.0, 0])

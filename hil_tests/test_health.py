@@ -1,4 +1,5 @@
-"""The health monitor over real --afap recordings: DM1 round trip, detection delays, no false alarms.
+"""The health monitor over real --afap recordings: DM1 round trip, detection delays, no false alarms,
+and an agent resumed from the checkpoint of an earlier healthy drive.
 
 All recordings are made at once (in parallel) and each replayed once through ``fume-agent replay
 --health``; the tests then judge the health streams against the truth streams.
@@ -25,6 +26,7 @@ from tools.scoring import by_name
 FRICTION_ONSET_S = 400.0  # the HHDDT transient still has half its stops to come
 BSFC_ONSET_S = 1000.0  # VECTO regional: the map is learned, motorway bins included
 STUCK_OPEN_S = 500.0  # warm, and at speed: the radiator's full flow pulls the coolant down
+RESUMED_FRICTION_S = 900.0  # VECTO regional: the motorway begins, far from any stop
 
 RUNS = {
     # name: (vehicle, cycle, scenario TOML or shipped name, duration)
@@ -64,16 +66,20 @@ def _make(folder: Path, name: str) -> dict:
     if duration is not None:
         args += ["--duration", str(duration)]
     record_afap(log, *args)
+    _replay(log, vehicle, health)
+    return {"log": log, "truth": by_name(read_jsonl(truth)), "health": by_name(read_jsonl(health))}
+
+
+def _replay(log: Path, vehicle: str, health: Path, *extra: str) -> None:
     subprocess.run(
         [
             *(sys.executable, "-m", "fume_agent.cli", "replay", str(log), "--vehicle", vehicle),
-            *("--no-zenoh", "--quiet", "--health", str(health)),
+            *("--no-zenoh", "--quiet", "--health", str(health), *extra),
         ],
         check=True,
         capture_output=True,
         timeout=600,
     )
-    return {"log": log, "truth": by_name(read_jsonl(truth)), "health": by_name(read_jsonl(health))}
 
 
 @pytest.fixture(scope="module")
@@ -82,6 +88,43 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
     with ThreadPoolExecutor(2) as pool:
         futures = {name: pool.submit(_make, folder, name) for name in RUNS}
         return {name: future.result() for name, future in futures.items()}
+
+
+@pytest.fixture(scope="module")
+def resumed(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
+    """An LMTV's healthy VECTO regional drive replayed with a checkpoint; then the same route again (other
+    noise), friction 1.1x from RESUMED_FRICTION_S, replayed by the agent resumed from that checkpoint."""
+    folder = tmp_path_factory.mktemp("resumed")
+    scenario = folder / "friction.toml"
+    scenario.write_text(f"[[events]]\nkind = 'friction'\nat_s = {RESUMED_FRICTION_S}\nmultiplier = 1.1\n")
+    drives = {"healthy": ("--seed", "4"), "faulty": ("--seed", "3", "--scenario", str(scenario))}
+    with ThreadPoolExecutor(2) as pool:
+        for future in [
+            pool.submit(
+                record_afap,
+                folder / f"{name}.blf",
+                *(
+                    "--vehicle",
+                    "lmtv",
+                    "--cycle",
+                    "vecto_regional",
+                    "--truth",
+                    str(folder / f"{name}.truth.jsonl"),
+                ),
+                *args,
+            )
+            for name, args in drives.items()
+        ]:
+            future.result()
+    learned = folder / "agent.checkpoint.json"
+    runs = {}
+    for name in drives:  # in order: the faulty drive resumes from what the healthy one learned
+        _replay(folder / f"{name}.blf", "lmtv", folder / f"{name}.health.jsonl", "--checkpoint", str(learned))
+        runs[name] = {
+            "truth": by_name(read_jsonl(folder / f"{name}.truth.jsonl")),
+            "health": by_name(read_jsonl(folder / f"{name}.health.jsonl")),
+        }
+    return runs
 
 
 def _ecu_dm1s(log: Path, source: int) -> list[tuple[float, bytes]]:
@@ -175,3 +218,20 @@ def test_no_false_alarms_while_healthy(runs):
         assert counts == dict.fromkeys(ALARMS, 0), f"{name}: {counts}"
         healthy_s += min(before, truth["speed_mps"][-1].t_sim)
     print(f"{healthy_s:.0f} s of healthy driving, no false alarm")
+
+
+def test_resumed_agent_finds_friction_on_the_motorway_within_60_s_of_driving(resumed):
+    """The issue's floor, met by the force balance of an agent in service: resumed from the earlier
+    drive's checkpoint it judges from its first blocks (a cold one calibrates for its first 540 s, see
+    the benchmark), with the road load learned over the whole route, motorway speeds included."""
+    healthy, faulty = resumed["healthy"], resumed["faulty"]
+    assert false_alarms(healthy["health"]) == dict.fromkeys(ALARMS, 0)
+    assert false_alarms(faulty["health"], RESUMED_FRICTION_S) == dict.fromkeys(ALARMS, 0)
+    first_judged = faulty["health"]["residual/force_balance"][0].extra["t_ref"]
+    assert not faulty["health"].get("calibration/force_balance")
+    assert first_judged < 120.0
+    delay, driving, alarm = detection(faulty["truth"], faulty["health"], "friction", ("force_balance",))
+    print(f"resumed, friction 1.1x: {alarm} after {delay:.0f} s ({driving:.0f} s of driving)")
+    assert alarm == "force_balance" and driving <= 60.0
+    raised = next(s for s in faulty["health"]["force_balance"] if s.value == 1.0)
+    assert raised.extra["onset_s"] >= RESUMED_FRICTION_S - 30.0

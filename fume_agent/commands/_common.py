@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import time
 from collections.abc import Iterable
 from dataclasses import replace
 from pathlib import Path
@@ -73,7 +74,7 @@ class AgentRun:
         if args.vehicle_id is None:
             args.vehicle_id = args.vehicle
         # Read before any output is opened, so a bad checkpoint leaves nothing behind.
-        learned = None if args.checkpoint is None else checkpoint.load(args.checkpoint, args.vehicle)
+        resumed = None if args.checkpoint is None else checkpoint.load(args.checkpoint, args.vehicle)
         self.session = open_session_from_args(args)
         self._own_rerun = rerun is None
         if rerun is None:
@@ -98,9 +99,11 @@ class AgentRun:
         self.quiet = args.quiet
         self.vehicle = args.vehicle
         self.checkpoints: CheckpointWriter | None = None
-        self._checkpoint_t = -math.inf
-        if learned is not None:
-            self.pipeline.resume(learned)
+        self._checkpoint_t = self._checkpoint_wall = -math.inf
+        if resumed is not None:
+            self.pipeline.resume(resumed.pipeline)
+            if resumed.health is not None:
+                self.health.resume(resumed.health)
             if not self.quiet:
                 print(f"resumed from {args.checkpoint}", file=sys.stderr)
         if args.checkpoint is not None:
@@ -132,13 +135,26 @@ class AgentRun:
                 continue
             sources.on_frame(frame)
             feed(frame)
-            if self.checkpoints is not None and frame.timestamp - self._checkpoint_t >= checkpoint.INTERVAL_S:
-                self._checkpoint_t = frame.timestamp
+            if self.checkpoints is not None and self._checkpoint_due(frame.timestamp):
                 self._save_checkpoint()
+
+    def _checkpoint_due(self, t: float) -> bool:
+        """A second of frame time and of wall time since the last: a replay runs many frame seconds to
+        the wall second, and one checkpoint a second is all a crash can lose."""
+        now = time.monotonic()
+        if (
+            t - self._checkpoint_t < checkpoint.INTERVAL_S
+            or now - self._checkpoint_wall < checkpoint.INTERVAL_S
+        ):
+            return False
+        self._checkpoint_t, self._checkpoint_wall = t, now
+        return True
 
     def _save_checkpoint(self) -> None:
         if self.checkpoints is not None and self.pipeline.joint_grade is not None:
-            self.checkpoints.submit(checkpoint.to_json(self.pipeline.learned(), self.vehicle))
+            self.checkpoints.submit(
+                checkpoint.to_json(self.pipeline.learned(), self.vehicle, self.health.learned())
+            )
 
     def close(self, complete: bool = True) -> None:
         """``complete=False`` (the input turned out bad half-way): the output files are removed, not

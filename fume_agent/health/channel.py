@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from fume_agent.health.detectors import CusumState, cusum
+from fume_agent.state_json import finite_number, optional_array, optional_number
 
 # name, value, t_sim, extra fields
 Emit = Callable[[str, float, float, dict[str, Any]], None]
@@ -53,6 +54,57 @@ class Block:
     end: float
     mean: float
     sensitivity: np.ndarray | None  # the block's mean sensitivity to each model parameter
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """What a channel has learned, for a checkpoint: its healthy level and spread (None while it is still
+    calibrating, on the blocks kept here), and its counts. The CUSUM's evidence is not kept: its block
+    times belong to the process that gathered it, and a resumed channel starts from zero."""
+
+    mean: float | None
+    sigma: float | None
+    reference_sensitivity: np.ndarray | None
+    parameter_sigma: np.ndarray | None
+    blocks: tuple[Block, ...]  # the calibration's own, while calibrating
+    raised: int
+    monitored: int
+
+    def to_json(self) -> dict[str, Any]:
+        def listed(array: np.ndarray | None) -> list[float] | None:
+            return None if array is None else array.tolist()
+
+        return {
+            "mean": self.mean,
+            "sigma": self.sigma,
+            "reference_sensitivity": listed(self.reference_sensitivity),
+            "parameter_sigma": listed(self.parameter_sigma),
+            "blocks": [[b.start, b.end, b.mean, listed(b.sensitivity)] for b in self.blocks],
+            "raised": self.raised,
+            "monitored": self.monitored,
+        }
+
+    @classmethod
+    def from_json(cls, body: dict[str, Any]) -> Calibration:
+        """The calibration :meth:`to_json` wrote; ValueError when it is not one."""
+        mean, sigma = optional_number(body["mean"]), optional_number(body["sigma"])
+        if (mean is None) != (sigma is None) or (sigma is not None and sigma <= 0):
+            raise ValueError("mean and a positive sigma go together")
+        blocks = tuple(
+            Block(
+                finite_number(start), finite_number(end), finite_number(level), optional_array(sens, (None,))
+            )
+            for start, end, level, sens in body["blocks"]
+        )
+        return cls(
+            mean,
+            sigma,
+            optional_array(body["reference_sensitivity"], (None,)),
+            optional_array(body["parameter_sigma"], (None,)),
+            blocks,
+            int(body["raised"]),
+            int(body["monitored"]),
+        )
 
 
 class BlockAccumulator:
@@ -127,6 +179,26 @@ class Channel:
         block = self._blocks.add(t, value, weight_s, sensitivity)
         if block is not None:
             self._on_block(block)
+
+    def learned(self) -> Calibration:
+        return Calibration(
+            self.mean,
+            self.sigma,
+            self._reference_sensitivity,
+            self.parameter_sigma,
+            tuple(self._calibration) if self.mean is None else (),
+            self.raised,
+            self.blocks,
+        )
+
+    def resume(self, calibration: Calibration) -> None:
+        """Carry on from ``calibration`` (see :class:`Calibration`): no block in progress, no alarm."""
+        self.restart()
+        self.mean, self.sigma = calibration.mean, calibration.sigma
+        self._reference_sensitivity = calibration.reference_sensitivity
+        self.parameter_sigma = calibration.parameter_sigma
+        self._calibration = list(calibration.blocks)
+        self.raised, self.blocks = calibration.raised, calibration.monitored
 
     def recalibrate(self, samples: list[tuple[float, float, float, np.ndarray | None]]) -> None:
         """The residual's model moved (a better-learned reference, taken while nothing was suspected):

@@ -26,10 +26,25 @@ far the block's grade, acceleration and gear are from the calibration's.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from fume_agent.estimators.road_load import G, RoadLoad
+
+
+class ForceSample(NamedTuple):
+    """What one force-balance sample was computed from, kept for re-judging under a new reference."""
+
+    t: float
+    accel: float
+    speed: float
+    grade: float
+    torque_pct: float
+    rpm: float
+    reference_nm: float
+    engine_inertia_kgm2: float
+    accel_offset_mps2: float
 
 
 def force_balance_residual(

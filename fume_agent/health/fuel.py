@@ -14,8 +14,11 @@ and fuel for it, at the same map), which is what tells the two apart.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
+
+from fume_agent.state_json import finite_array, optional_array
 
 BIN_RPM = 200.0
 BIN_TORQUE_PCT = 10.0
@@ -29,6 +32,31 @@ class FuelMap:
         self.samples = 0
         self._beta: np.ndarray | None = None
         self._bins: dict[tuple[int, int], list[float]] = {}  # bin -> [samples, sum of measured/fitted]
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "normal": self._ata.tolist(),
+            "moment": self._aty.tolist(),
+            "samples": self.samples,
+            "beta": None if self._beta is None else self._beta.tolist(),
+            "bins": [
+                [rpm_bin, torque_bin, *learned] for (rpm_bin, torque_bin), learned in self._bins.items()
+            ],
+        }
+
+    @classmethod
+    def from_json(cls, body: dict[str, Any]) -> FuelMap:
+        """The map :meth:`to_json` wrote; ValueError when it is not one."""
+        fuel_map = cls()
+        fuel_map._ata = finite_array(body["normal"], (7, 7))
+        fuel_map._aty = finite_array(body["moment"], (7,))
+        fuel_map.samples = int(body["samples"])
+        fuel_map._beta = optional_array(body["beta"], (7,))
+        for rpm_bin, torque_bin, count, total in finite_array(body["bins"], (None, 4)).tolist():
+            if count < 0 or count > BIN_SAMPLES or (count == BIN_SAMPLES and total <= 0):
+                raise ValueError("a bin's factor is out of range")
+            fuel_map._bins[(int(rpm_bin), int(torque_bin))] = [count, total]
+        return fuel_map
 
     @staticmethod
     def _features(rpm: float, work_pct: float) -> np.ndarray:

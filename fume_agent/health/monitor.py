@@ -28,10 +28,11 @@ clears is published as ``health/dtc/<source>/<spn>.<fmi>``, and each lamp as ``h
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 
@@ -41,11 +42,13 @@ from fume_agent.health.channel import Channel, ChannelSpec
 from fume_agent.health.detectors import cusum_threshold
 from fume_agent.health.dtc import DtcTracker
 from fume_agent.health.force_balance import (
+    ForceSample,
     engine_friction_residual,
     force_balance_residual,
     force_balance_sensitivity,
 )
 from fume_agent.health.fuel import FuelMap
+from fume_agent.health.learned import ForceBalanceReference, HealthLearned, LaggedLoad
 from fume_agent.health.thermal import WARM_COOLANT_C, OilPressureLaw
 from fume_agent.pipeline import AgentConfig, Estimate
 from fume_agent.signals import History, SpeedMap
@@ -97,20 +100,6 @@ def _thresholds() -> dict[str, float]:
         spec.name: cusum_threshold(FALSE_ALARM_MARGIN * len(CHANNELS) * HORIZON_S / spec.block_s, CUSUM_K)
         for spec in CHANNELS
     }
-
-
-class ForceSample(NamedTuple):
-    """What one force-balance sample was computed from, kept for re-judging under a new reference."""
-
-    t: float
-    accel: float
-    speed: float
-    grade: float
-    torque_pct: float
-    rpm: float
-    reference_nm: float
-    engine_inertia_kgm2: float
-    accel_offset_mps2: float
 
 
 @dataclass(frozen=True)
@@ -175,7 +164,7 @@ class HealthMonitor:
         self._instant_t = math.nan
         self.road_load: RoadLoad | None = None
         # (valid excitation, the estimator's load then, its mass and C1 standard deviations)
-        self._loads: list[tuple[float, RoadLoad, np.ndarray]] = []
+        self._loads: list[LaggedLoad] = []
         self._calibration_inputs: list[ForceSample] = []  # what the force balance calibrated on
         self._reference_excitation = -math.inf
         self._payload_changes = 0.0
@@ -452,6 +441,44 @@ class HealthMonitor:
             if self._lamps.get(lamp, False) != lit:
                 self._lamps[lamp] = lit
                 self._emit(f"lamp/{lamp}", 1.0 if lit else 0.0, timestamp, {})
+
+    # --- learned state, for checkpoints --------------------------------------------------------
+
+    def learned(self) -> HealthLearned:
+        """A copy of what the monitor has learned (see learned.py), safe to keep while it runs on."""
+        return HealthLearned(
+            self.reference_torque_nm,
+            self.engine_inertia_kgm2,
+            copy.deepcopy(self.friction_map),
+            copy.deepcopy(self.fuel_map),
+            copy.deepcopy(self.oil_law),
+            ForceBalanceReference(
+                self.road_load,
+                tuple(self._loads),
+                tuple(self._calibration_inputs),
+                self._reference_excitation,
+                self._payload_changes,
+                self._excitation_at_change,
+            ),
+            {name: channel.learned() for name, channel in self.channels.items()},
+        )
+
+    def resume(self, learned: HealthLearned) -> None:
+        """Carry on from ``learned``: every channel judges from its first block again."""
+        self.reference_torque_nm = learned.reference_torque_nm
+        self.engine_inertia_kgm2 = learned.engine_inertia_kgm2
+        self.friction_map = copy.deepcopy(learned.friction_map)
+        self.fuel_map = copy.deepcopy(learned.fuel_map)
+        self.oil_law = copy.deepcopy(learned.oil_law)
+        reference = learned.force_balance
+        self.road_load = reference.road_load
+        self._loads = list(reference.lagged)
+        self._calibration_inputs = list(reference.calibration_inputs)
+        self._reference_excitation = reference.reference_excitation_s
+        self._payload_changes = reference.payload_changes
+        self._excitation_at_change = reference.excitation_at_change_s
+        for name, channel in self.channels.items():
+            channel.resume(learned.channels[name])
 
     def describe(self) -> str:
         parts = []

@@ -17,8 +17,11 @@ open, it falls below that at speed; a healthy one only dips toward it on a long 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
+
+from fume_agent.state_json import finite_array, optional_array, optional_number
 
 OIL_FIT_SAMPLES = 600  # EFL/P1 comes at 2 Hz: five minutes of running
 # The law is trusted this far beyond the oil temperatures it was fitted on (linear in temperature, so
@@ -39,6 +42,29 @@ class OilPressureLaw:
     @property
     def fitted(self) -> bool:
         return self._beta is not None
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "rows": [list(row) for row in self._rows],
+            "beta": None if self._beta is None else self._beta.tolist(),
+            "oil_range_c": list(self._oil_range),
+            "relief_kpa": None if math.isinf(self._relief_kpa) else self._relief_kpa,
+        }
+
+    @classmethod
+    def from_json(cls, body: dict[str, Any]) -> OilPressureLaw:
+        """The law :meth:`to_json` wrote; ValueError when it is not one."""
+        law = cls()
+        rows = finite_array(body["rows"], (None, 3))
+        if np.any(rows[:, 0] <= 0) or np.any(rows[:, 2] <= 0):
+            raise ValueError("rows need a positive engine speed and pressure")
+        law._rows = [(rpm, oil, pressure) for rpm, oil, pressure in rows.tolist()]
+        law._beta = optional_array(body["beta"], (3,))
+        low, high = finite_array(body["oil_range_c"], (2,)).tolist()
+        law._oil_range = (low, high)
+        relief = optional_number(body["relief_kpa"])
+        law._relief_kpa = math.inf if relief is None else relief
+        return law
 
     @staticmethod
     def _features(rpm: float, oil_c: float) -> np.ndarray:

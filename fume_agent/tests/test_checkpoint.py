@@ -37,8 +37,9 @@ def test_round_trip_resumes_the_same_filters(tmp_path):
     checkpoint.write_atomically(path, checkpoint.to_json(_learned(), "lmtv"))
     assert [p.name for p in tmp_path.iterdir()] == [path.name]  # no temporary file left
     loaded = checkpoint.load(path, "lmtv")
+    assert loaded.health is None  # none was given
     pipeline = Pipeline(lambda estimate: None)
-    pipeline.resume(loaded)
+    pipeline.resume(loaded.pipeline)
     again = pipeline.learned()
     assert again.accepted == 1200 and again.joint_grade is False
     assert again.filters["kalman"][2] == 1

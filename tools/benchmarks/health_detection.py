@@ -4,9 +4,12 @@ driving across vehicles × cycles × payloads, each an --afap recording replayed
 Faults (steps, each on a healthy run's recording of the same seed): engine friction 1.1x on the VECTO
 regional cycle (few stops: the force balance must find it) and on the HHDDT transient (stop and go:
 the free-idle residual), BSFC 1.05x on VECTO regional. Delay is from the fault's onset to the first
-alarm for it, in seconds of simulation and of driving. Baseline, from the same run: a fixed
+alarm for it, in seconds of simulation and of driving. Each fault recording is replayed twice: by an
+agent started from nothing ("cold", which learns and calibrates on the same drive before it can judge),
+and by one resumed from the checkpoint of an earlier healthy drive of the same truck (VECTO regional,
+another seed, the same payload), as an agent in service is. Baseline, from the same run: a fixed
 threshold on each block's z-score with the CUSUM's false-alarm rate (one-sided normal tail 1/ARL0),
-the plain detector the CUSUM is judged against; the table ends with the ratio of the two delays.
+the plain detector the CUSUM is judged against; the table gives the ratio of the two cold delays.
 
     python -m tools.benchmarks.health_detection [--quick] [--jobs 2] [--json results.json]
 """
@@ -17,6 +20,7 @@ import argparse
 import itertools
 import json
 import math
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -57,26 +61,41 @@ FAULTS = {
 Streams = dict[str, list[Sample]]
 
 
-def _run(
-    stem: Path, vehicle: str, cycle: str, payload_kg: float, scenario: str | None
-) -> tuple[Streams, Streams]:
-    log, truth, health = (stem.with_suffix(suffix) for suffix in (".blf", ".truth.jsonl", ".health.jsonl"))
+LEARNED_CYCLE, LEARNED_SEED = "vecto_regional", "2"  # the earlier healthy drive a resumed agent learned on
+
+
+def _record(
+    stem: Path, vehicle: str, cycle: str, payload_kg: float, seed: str, scenario: str | None
+) -> Streams:
+    log, truth = stem.with_suffix(".blf"), stem.with_suffix(".truth.jsonl")
     extra = ["--scenario", scenario] if scenario else []
     record_afap(
         log,
-        *("--vehicle", vehicle, "--cycle", cycle, "--payload-kg", f"{payload_kg:.0f}", "--seed", "1"),
+        *("--vehicle", vehicle, "--cycle", cycle, "--payload-kg", f"{payload_kg:.0f}", "--seed", seed),
         *("--truth", str(truth), *extra),
     )
+    return by_name(read_jsonl(truth))
+
+
+def _replay(log: Path, vehicle: str, health: Path, checkpoint: Path | None = None) -> Streams:
+    resume = ["--checkpoint", str(checkpoint)] if checkpoint else []
     subprocess.run(
         [
             *(sys.executable, "-m", "fume_agent.cli", "replay", str(log), "--vehicle", vehicle),
-            *("--no-zenoh", "--quiet", "--health", str(health)),
+            *("--no-zenoh", "--quiet", "--health", str(health), *resume),
         ],
         check=True,
         capture_output=True,
     )
-    log.unlink()
-    return by_name(read_jsonl(truth)), by_name(read_jsonl(health))
+    return by_name(read_jsonl(health))
+
+
+def _checkpoint(folder: str, vehicle: str) -> Path:
+    return Path(folder) / f"{vehicle}.checkpoint.json"
+
+
+def _payload_kg(vehicle: str, share: float) -> float:
+    return share * load_vehicle(vehicle).payload_max_kg
 
 
 def _baseline_delay(truth: Streams, health: Streams, onset: float, alarms: tuple[str, ...]) -> float:
@@ -92,34 +111,60 @@ def _baseline_delay(truth: Streams, health: Streams, onset: float, alarms: tuple
     return driving_seconds(truth, onset, first) if math.isfinite(first) else math.inf
 
 
+def learned_case(vehicle: str, folder: str) -> dict[str, float | str]:
+    """The earlier healthy drive: replayed with a checkpoint, which the fault cases resume from."""
+    stem = Path(folder) / f"{vehicle}-learned"
+    truth = _record(stem, vehicle, LEARNED_CYCLE, _payload_kg(vehicle, 0.5), LEARNED_SEED, None)
+    health = _replay(
+        stem.with_suffix(".blf"), vehicle, stem.with_suffix(".health.jsonl"), _checkpoint(folder, vehicle)
+    )
+    stem.with_suffix(".blf").unlink()
+    return _healthy_figures(f"{vehicle} {LEARNED_CYCLE} seed {LEARNED_SEED} (checkpointed)", truth, health)
+
+
 def fault_case(name: str, vehicle: str, folder: str) -> dict[str, float | str]:
     cycle, kind, severity, onset, alarms = FAULTS[name]
     stem = Path(folder) / f"{vehicle}-{name.replace(' ', '_')}"
     scenario = stem.with_suffix(".toml")
     scenario.write_text(f'[[events]]\nkind = "{kind}"\nat_s = {onset}\n{severity}\n')
-    payload = 0.5 * load_vehicle(vehicle).payload_max_kg
-    truth, health = _run(stem, vehicle, cycle, payload, str(scenario))
+    truth = _record(stem, vehicle, cycle, _payload_kg(vehicle, 0.5), "1", str(scenario))
+    log = stem.with_suffix(".blf")
+    health = _replay(log, vehicle, stem.with_suffix(".health.jsonl"))
+    learned = _checkpoint(folder, vehicle)
+    resumed: Streams = {}  # no checkpoint: its drive failed, and was reported
+    if learned.exists():
+        resumed_from = shutil.copyfile(learned, stem.with_suffix(".checkpoint.json"))
+        resumed = _replay(log, vehicle, stem.with_suffix(".resumed.health.jsonl"), resumed_from)
+    log.unlink()
     delay, driving, alarm = detection(truth, health, kind, alarms)
     baseline = _baseline_delay(truth, health, onset, alarms)
+    _, resumed_driving, resumed_alarm = detection(truth, resumed, kind, alarms)
     return {
-        "case": f"{name} {vehicle} ({alarm or 'missed'})",
+        "case": f"{name} {vehicle} ({alarm or 'missed'}; resumed: {resumed_alarm or 'missed'})",
         "delay s": delay,
         "driving s": driving,
         "fixed-threshold driving s": baseline,
         "ratio": driving / baseline if math.isfinite(baseline) and baseline > 0 else math.nan,
+        "resumed driving s": resumed_driving,
         "false before onset": float(sum(false_alarms(health, onset).values())),
+        "resumed false before": float(sum(false_alarms(resumed, onset).values())),
     }
 
 
 def healthy_case(vehicle: str, cycle: str, share: float, folder: str) -> dict[str, float | str]:
-    payload = share * load_vehicle(vehicle).payload_max_kg
+    payload = _payload_kg(vehicle, share)
     stem = Path(folder) / f"{vehicle}-{cycle.replace(':', '')}-{payload:.0f}"
-    truth, health = _run(stem, vehicle, cycle, payload, None)
-    counts = false_alarms(health)
+    truth = _record(stem, vehicle, cycle, payload, "1", None)
+    health = _replay(stem.with_suffix(".blf"), vehicle, stem.with_suffix(".health.jsonl"))
+    stem.with_suffix(".blf").unlink()
+    return _healthy_figures(f"{vehicle} {cycle} {payload:.0f} kg", truth, health)
+
+
+def _healthy_figures(case: str, truth: Streams, health: Streams) -> dict[str, float | str]:
     end = truth["speed_mps"][-1].t_sim
-    result: dict[str, float | str] = {"case": f"{vehicle} {cycle} {payload:.0f} kg", "hours": end / 3600}
+    result: dict[str, float | str] = {"case": case, "hours": end / 3600}
     result["driving h"] = driving_seconds(truth, 0.0, end) / 3600
-    result.update({name: float(count) for name, count in counts.items()})
+    result.update({name: float(count) for name, count in false_alarms(health).items()})
     return result
 
 
@@ -149,8 +194,9 @@ def main(argv: list[str] | None = None) -> int:
         file=sys.stderr,
     )
     with tempfile.TemporaryDirectory() as folder:
+        learned = run_cases("learned", learned_case, [(vehicle,) for vehicle in VEHICLES], folder, args.jobs)
         faults = run_cases("fault", fault_case, list(itertools.product(FAULTS, VEHICLES)), folder, args.jobs)
-        healthy = run_cases(
+        healthy = learned + run_cases(
             "healthy", healthy_case, list(itertools.product(VEHICLES, cycles, shares)), folder, args.jobs
         )
     _print_table(faults, total=False)
