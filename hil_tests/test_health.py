@@ -171,9 +171,10 @@ def test_dm1_round_trip_gives_the_engines_codes_with_spn_fmi_and_count(runs):
 
 def test_friction_increase_of_10_percent_is_detected_at_the_first_free_idle(runs):
     """The issue's floor is 60 s of driving; the engine-friction residual meets it when the truck stops
-    within that, and the force balance alone takes 110-160 s of driving on VECTO regional (see the
-    benchmark), so this asserts what the monitor does: the alarm within 20 s of standing at the first
-    stop after onset (1.5 s lag, 3 s of standing, then three 5 s blocks)."""
+    within that, and the force balance of an agent started from nothing takes 110-160 s of driving on
+    VECTO regional (see the benchmark; resumed from a checkpoint, see the last test), so this asserts
+    what the monitor does: the alarm within 20 s of standing at the first stop after onset (1.5 s lag,
+    3 s of standing, then three 5 s blocks)."""
     run = runs["friction"]
     truth, health = run["truth"], run["health"]
     delay, driving, alarm = detection(truth, health, "friction", ("engine_friction", "force_balance"))
