@@ -1,6 +1,7 @@
 """Checks for learned state read back from a checkpoint's JSON: plain finite numbers of the right shape.
 
 Each raises ValueError saying what was expected; the checkpoint loader adds the file and the field.
+:func:`optional_list` writes what :func:`optional_array` reads.
 """
 
 from __future__ import annotations
@@ -22,6 +23,10 @@ def finite_array(values: Any, shape: tuple[int | None, ...]) -> np.ndarray:
     if wrong_shape or not np.all(np.isfinite(array)):
         raise ValueError(f"expected {_describe(shape)} finite numbers")
     return array
+
+
+def optional_list(array: np.ndarray | None) -> list[Any] | None:
+    return None if array is None else array.tolist()
 
 
 def optional_array(values: Any, shape: tuple[int | None, ...]) -> np.ndarray | None:

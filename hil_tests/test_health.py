@@ -7,8 +7,6 @@ All recordings are made at once (in parallel) and each replayed once through ``f
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -20,7 +18,7 @@ from fume_hil.j1939.ids import PGN_DM1, PGN_TP_CM, PGN_TP_DT, split_id
 from fume_hil.j1939.transport import BamReceiver
 from fume_hil.streams import read_jsonl
 from tools.health_scoring import ALARMS, detection, false_alarms, fault_onset_s
-from tools.processes import record_afap
+from tools.processes import record_afap, replay_offline
 from tools.scoring import by_name
 
 FRICTION_ONSET_S = 400.0  # the HHDDT transient still has half its stops to come
@@ -71,15 +69,7 @@ def _make(folder: Path, name: str) -> dict:
 
 
 def _replay(log: Path, vehicle: str, health: Path, *extra: str) -> None:
-    subprocess.run(
-        [
-            *(sys.executable, "-m", "fume_agent.cli", "replay", str(log), "--vehicle", vehicle),
-            *("--no-zenoh", "--quiet", "--health", str(health), *extra),
-        ],
-        check=True,
-        capture_output=True,
-        timeout=600,
-    )
+    replay_offline(log, "--vehicle", vehicle, "--health", str(health), *extra, timeout_s=600)
 
 
 @pytest.fixture(scope="module")

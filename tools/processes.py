@@ -194,3 +194,14 @@ def wait_for_output(log: Path, text: str, timeout_s: float = 120.0) -> None:
         if time.monotonic() > deadline:
             raise TimeoutError(f"{log}: no {text!r} within {timeout_s:.0f} s")
         time.sleep(0.1)
+
+
+def replay_offline(log: Path, *args: str, timeout_s: float | None = None) -> subprocess.CompletedProcess:
+    """``fume-agent replay LOG ...``, zenoh off and quiet; raises if the agent fails."""
+    return subprocess.run(
+        [sys.executable, "-m", "fume_agent.cli", "replay", str(log), *args, "--no-zenoh", "--quiet"],
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+    )

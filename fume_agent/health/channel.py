@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from fume_agent.health.detectors import CusumState, cusum
-from fume_agent.state_json import finite_number, optional_array, optional_number
+from fume_agent.state_json import finite_number, optional_array, optional_list, optional_number
 
 # name, value, t_sim, extra fields
 Emit = Callable[[str, float, float, dict[str, Any]], None]
@@ -71,15 +71,12 @@ class Calibration:
     monitored: int
 
     def to_json(self) -> dict[str, Any]:
-        def listed(array: np.ndarray | None) -> list[float] | None:
-            return None if array is None else array.tolist()
-
         return {
             "mean": self.mean,
             "sigma": self.sigma,
-            "reference_sensitivity": listed(self.reference_sensitivity),
-            "parameter_sigma": listed(self.parameter_sigma),
-            "blocks": [[b.start, b.end, b.mean, listed(b.sensitivity)] for b in self.blocks],
+            "reference_sensitivity": optional_list(self.reference_sensitivity),
+            "parameter_sigma": optional_list(self.parameter_sigma),
+            "blocks": [[b.start, b.end, b.mean, optional_list(b.sensitivity)] for b in self.blocks],
             "raised": self.raised,
             "monitored": self.monitored,
         }

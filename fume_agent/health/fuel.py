@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from fume_agent.state_json import finite_array, optional_array
+from fume_agent.state_json import finite_array, optional_array, optional_list
 
 BIN_RPM = 200.0
 BIN_TORQUE_PCT = 10.0
@@ -38,7 +38,7 @@ class FuelMap:
             "normal": self._ata.tolist(),
             "moment": self._aty.tolist(),
             "samples": self.samples,
-            "beta": None if self._beta is None else self._beta.tolist(),
+            "beta": optional_list(self._beta),
             "bins": [
                 [rpm_bin, torque_bin, *learned] for (rpm_bin, torque_bin), learned in self._bins.items()
             ],

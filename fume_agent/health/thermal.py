@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from fume_agent.state_json import finite_array, optional_array, optional_number
+from fume_agent.state_json import finite_array, optional_array, optional_list, optional_number
 
 OIL_FIT_SAMPLES = 600  # EFL/P1 comes at 2 Hz: five minutes of running
 # The law is trusted this far beyond the oil temperatures it was fitted on (linear in temperature, so
@@ -46,7 +46,7 @@ class OilPressureLaw:
     def to_json(self) -> dict[str, Any]:
         return {
             "rows": [list(row) for row in self._rows],
-            "beta": None if self._beta is None else self._beta.tolist(),
+            "beta": optional_list(self._beta),
             "oil_range_c": list(self._oil_range),
             "relief_kpa": None if math.isinf(self._relief_kpa) else self._relief_kpa,
         }

@@ -21,7 +21,6 @@ import argparse
 import itertools
 import json
 import math
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -33,7 +32,7 @@ from emulator.vehicles import load_vehicle
 from fume_hil import atomic
 from fume_hil.streams import Sample, read_jsonl
 from tools.benchmarks import run_cases
-from tools.processes import record_afap
+from tools.processes import record_afap, replay_offline
 from tools.scoring import (
     by_name,
     convergence_time,
@@ -57,14 +56,7 @@ Streams = dict[str, list[Sample]]
 
 
 def _replay(log: Path, vehicle: str, estimates: Path, *extra: str) -> Streams:
-    subprocess.run(
-        [
-            *(sys.executable, "-m", "fume_agent.cli", "replay", str(log), "--vehicle", vehicle),
-            *("--no-zenoh", "--quiet", "--estimates", str(estimates), *extra),
-        ],
-        check=True,
-        capture_output=True,
-    )
+    replay_offline(log, "--vehicle", vehicle, "--estimates", str(estimates), *extra)
     return by_name(read_jsonl(estimates))
 
 

@@ -21,7 +21,6 @@ import itertools
 import json
 import math
 import shutil
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -33,7 +32,7 @@ from fume_hil import atomic
 from fume_hil.streams import Sample, read_jsonl
 from tools.benchmarks import run_cases
 from tools.health_scoring import ALARMS, alarm_time, detection, driving_seconds, false_alarms
-from tools.processes import record_afap
+from tools.processes import record_afap, replay_offline
 from tools.scoring import by_name
 
 VEHICLES = ("lmtv", "mrap", "class8")
@@ -79,14 +78,7 @@ def _record(
 
 def _replay(log: Path, vehicle: str, health: Path, checkpoint: Path | None = None) -> Streams:
     resume = ["--checkpoint", str(checkpoint)] if checkpoint else []
-    subprocess.run(
-        [
-            *(sys.executable, "-m", "fume_agent.cli", "replay", str(log), "--vehicle", vehicle),
-            *("--no-zenoh", "--quiet", "--health", str(health), *resume),
-        ],
-        check=True,
-        capture_output=True,
-    )
+    replay_offline(log, "--vehicle", vehicle, "--health", str(health), *resume)
     return by_name(read_jsonl(health))
 
 
