@@ -46,6 +46,12 @@ class ChannelSpec:
     # used never falls below it, which also covers a calibration that happened to be quiet.
     sigma_floor: float
     calibration_blocks: int = 12
+    # The shift, in block standard deviations, the CUSUM is tuned to find fastest: k is half of it.
+    design_shift: float = 1.0
+
+    @property
+    def cusum_k(self) -> float:
+        return self.design_shift / 2
 
 
 @dataclass
@@ -139,13 +145,12 @@ class BlockAccumulator:
 
 
 class Channel:
-    def __init__(
-        self, spec: ChannelSpec, k: float, h: float, emit: Emit, healthy_edge: float | None = None
-    ) -> None:
-        """``healthy_edge``: the farthest a healthy mean can sit in the fault's direction, if known."""
+    def __init__(self, spec: ChannelSpec, h: float, emit: Emit, healthy_edge: float | None = None) -> None:
+        """``h``: the CUSUM's threshold (its k is the spec's); ``healthy_edge``: the farthest a healthy
+        mean can sit in the fault's direction, if known."""
         self.spec = spec
         self.healthy_edge = healthy_edge
-        self.k = k
+        self.k = spec.cusum_k
         self.h = h
         self._emit = emit
         self._blocks = BlockAccumulator(spec.block_s)

@@ -13,6 +13,14 @@ and the published C1 the same offset put in, so a frozen C1 against a current gr
 m·Δoffset, and the offset estimate drifts as it, too, takes in wear (more torque for the same
 motion looks like a downhill bias).
 
+Where the bus has a slope sensor (SSI), its pitch is the grade instead: the accelerometer's grade
+carries the accelerometer's noise and vibration, which make up much of a block's spread. On the
+MRAP's VECTO regional drives the calibrated block standard deviation falls from 0.23-0.38 % of
+reference torque to 0.19-0.25 %. The slope sensor's grade has no accelerometer offset in it, so none
+is taken out (offset 0). Against the frozen load that leaves C1 − m·b_L: C1 less the mass times the
+accelerometer's true offset when the load was learned. That is a constant the calibration
+absorbs, and one that a later offset estimate, or a later accelerometer fault, does not move.
+
 ``engine_friction``: standing still on the brake, with the accelerator up, the transmission lets the
 engine idle free, so indicated torque is the friction (and accessories) alone: EEC1 against EEC3
 directly, with no vehicle model in between.

@@ -13,8 +13,9 @@ then calibrated on the blocks that follow, then watched:
 | ``oil_pressure`` | EFL/P1 oil pressure over a learned pump law | log-linear | pump wear |
 | ``coolant_high`` / ``coolant_low`` | ET1 coolant temperature once warm | band top / bottom | thermostat |
 
-Thresholds, for a stated false-alarm rate: every channel's CUSUM (k = 0.5, tuned to a shift of one
-block standard deviation) gets an in-control average run length of FALSE_ALARM_MARGIN times the test
+Thresholds, for a stated false-alarm rate: every channel's CUSUM (k half the shift it is tuned to
+find fastest: one block standard deviation, and 1.5 for the force balance, whose friction fault is
+1.5-4) gets an in-control average run length of FALSE_ALARM_MARGIN times the test
 horizon (two hours of driving) times the number of channels, counted in its own blocks, so that all
 channels together raise a false alarm less than once in ten such horizons if the blocks were
 independent and normal. The standard deviation never falls below a floor per channel, the smallest
@@ -55,11 +56,11 @@ from fume_agent.signals import History, SpeedMap
 
 HORIZON_S = 7200.0  # the stated test horizon: two hours of driving
 FALSE_ALARM_MARGIN = 10.0  # ... and an in-control run length ten times that, all channels together
-CUSUM_K = 0.5
 
 CHANNELS = (
     ChannelSpec("engine_friction", +1, block_s=5.0, unit="% ref torque", sigma_floor=0.1),
-    ChannelSpec("force_balance", +1, block_s=10.0, unit="% ref torque", sigma_floor=0.3),
+    # Friction 1.1x is 0.5-1.1 % of reference torque, 1.5-4 block standard deviations (0.15-0.5 %).
+    ChannelSpec("force_balance", +1, block_s=10.0, unit="% ref torque", sigma_floor=0.15, design_shift=1.5),
     # A bin's factor is learned from ten seconds of it: transients there leave it a few percent off (up
     # to +2.2 % for whole blocks at a motorway cruise's bins, an hour into the long-haul cycle).
     ChannelSpec("fuel_efficiency", +1, block_s=10.0, unit="%", sigma_floor=3.0),
@@ -85,6 +86,7 @@ MIN_SPEED_MPS = 3.0
 MIN_NET_TORQUE_PCT = 5.0  # driving, not coasting: on overrun the engine reports no indicated torque
 GUARD_S = 0.5
 SETTLE_S = 1.5
+SLOPE_WINDOW_S = 0.1  # either side of the instant: SSI comes every 100 ms
 # Engine friction: standing, on the brake, accelerator up, for this long around the instant judged.
 IDLE_BEFORE_S, IDLE_AFTER_S, IDLE_LAG_S = 3.0, 1.0, 1.5
 STANDSTILL_KPH = 0.5  # CCVS1 speed noise (~0.07 km/h) goes on at a standstill
@@ -97,7 +99,9 @@ FUEL_MIN_WORK_PCT = 10.0  # below, idle fuel dominates and a worn injector hardl
 def _thresholds() -> dict[str, float]:
     """h per channel: ARL0 = margin × horizon × channels, in the channel's blocks."""
     return {
-        spec.name: cusum_threshold(FALSE_ALARM_MARGIN * len(CHANNELS) * HORIZON_S / spec.block_s, CUSUM_K)
+        spec.name: cusum_threshold(
+            FALSE_ALARM_MARGIN * len(CHANNELS) * HORIZON_S / spec.block_s, spec.cusum_k
+        )
         for spec in CHANNELS
     }
 
@@ -132,7 +136,7 @@ class HealthMonitor:
             "coolant_low": config.coolant_regulated_min_c,
         }
         self.channels = {
-            spec.name: Channel(spec, CUSUM_K, thresholds[spec.name], self._emit, edges.get(spec.name))
+            spec.name: Channel(spec, thresholds[spec.name], self._emit, edges.get(spec.name))
             for spec in CHANNELS
         }
         self.dtcs = DtcTracker()
@@ -147,6 +151,7 @@ class HealthMonitor:
         self.unlocked = History()
         self.braking = History()
         self.not_idle = History()
+        self.slope_grade = History()  # SSI's pitch as a grade, where the bus has a slope sensor
         self.reference_torque_nm: float | None = None
         self.engine_inertia_kgm2 = 0.0
         self._speed_kph: float | None = None
@@ -223,6 +228,11 @@ class HealthMonitor:
         self.braking.append_change(t, 1.0 if (switch or 0) > 0 or (pedal or 0) > 1.0 else 0.0)
         self._brake_pct = pedal
         self._update_idle(t)
+
+    def _on_ssi(self, t: float, v: dict[str, float | None]) -> None:
+        # A figure of merit other than 0 (fully functional) means the pitch is not to be trusted.
+        if v["PitchAngle"] is not None and v["PitchAngleFigureOfMerit"] == 0:
+            self.slope_grade.append(t, math.tan(math.radians(v["PitchAngle"])))
 
     def _on_ccvs1(self, t: float, v: dict[str, float | None]) -> None:
         if v["BrakeSwitch"]:
@@ -378,19 +388,16 @@ class HealthMonitor:
         if pct - self.friction_map.at(rpm) < MIN_NET_TORQUE_PCT:
             return
         accel, grade = self._instant["accel_mps2"], self._instant["grade"]
+        offset = self._latest.get("accelerometer_offset_mps2", 0.0)
+        if self.slope_grade.values:
+            # Once the bus has a slope sensor its grade is used alone (see force_balance.py): a block
+            # mixing it with the estimator's would wander by the accelerometer offset's error.
+            slope = self.slope_grade.mean(t - SLOPE_WINDOW_S, t + SLOPE_WINDOW_S)
+            grade = math.nan if slope is None else slope
+            offset = 0.0  # the accelerometer's offset is not in it, so none is taken out
         if not (math.isfinite(accel) and math.isfinite(grade)):
             return
-        inputs = ForceSample(
-            t,
-            accel,
-            speed,
-            grade,
-            pct,
-            rpm,
-            reference,
-            self.engine_inertia_kgm2,
-            self._latest.get("accelerometer_offset_mps2", 0.0),
-        )
+        inputs = ForceSample(t, accel, speed, grade, pct, rpm, reference, self.engine_inertia_kgm2, offset)
         channel = self.channels["force_balance"]
         if channel.calibrating:
             self._calibration_inputs.append(inputs)
@@ -510,6 +517,7 @@ WANTED_GROUPS: dict[str, tuple[str, ...]] = {
     "LFE1": ("EngineFuelRate",),
     "ET1": ("EngineCoolantTemperature", "EngineOilTemperature1"),
     "EFL_P1": ("EngineOilPressure1",),
+    "SSI": ("PitchAngle", "PitchAngleFigureOfMerit"),
 }
 _HANDLERS: dict[str, Callable[[HealthMonitor, float, dict[str, float | None]], None]] = {
     "EEC1": HealthMonitor._on_eec1,
@@ -522,6 +530,7 @@ _HANDLERS: dict[str, Callable[[HealthMonitor, float, dict[str, float | None]], N
     "LFE1": HealthMonitor._on_lfe1,
     "ET1": HealthMonitor._on_et1,
     "EFL_P1": HealthMonitor._on_eflp1,
+    "SSI": HealthMonitor._on_ssi,
 }
 
 

@@ -1,6 +1,6 @@
 """Health monitor units: the CUSUM's false-alarm rate and delay on synthetic data, streaming equals batch,
 alarms that clear, channel onsets, a healthy range's edge, the force balance's frozen accelerometer
-offset, the learned fuel map and oil law, and DM1 into the DTC list."""
+offset and its grade source, the learned fuel map and oil law, and DM1 into the DTC list."""
 
 from __future__ import annotations
 
@@ -10,8 +10,9 @@ import can
 import numpy as np
 import pytest
 
-from fume_agent.decoder import J1939Decoder
+from fume_agent.decoder import Decoded, J1939Decoder
 from fume_agent.estimators.road_load import G, RoadLoad
+from fume_agent.health import HealthConfig, HealthMonitor
 from fume_agent.health.channel import Channel, ChannelSpec
 from fume_agent.health.detectors import (
     cusum,
@@ -21,9 +22,10 @@ from fume_agent.health.detectors import (
     shewhart_threshold,
 )
 from fume_agent.health.dtc import DtcTracker
-from fume_agent.health.force_balance import force_balance_residual, force_balance_sensitivity
+from fume_agent.health.force_balance import ForceSample, force_balance_residual, force_balance_sensitivity
 from fume_agent.health.fuel import BIN_SAMPLES, FuelMap
 from fume_agent.health.thermal import OilPressureLaw
+from fume_agent.pipeline import Estimate
 from fume_hil.j1939.dm1 import Dtc, Lamps, encode_dm1
 from fume_hil.j1939.ids import PGN_DM1, frame_id
 from fume_hil.j1939.transport import bam_frames
@@ -106,7 +108,7 @@ def test_cusum_beats_a_fixed_threshold_at_the_same_false_alarm_rate():
 def _channel(emitted: list, **overrides) -> Channel:
     spec = ChannelSpec("test", +1, block_s=1.0, unit="u", sigma_floor=0.01, calibration_blocks=20)
     spec = ChannelSpec(**{**spec.__dict__, **overrides})
-    return Channel(spec, 0.5, cusum_threshold(10_000, 0.5), lambda *sample: emitted.append(sample))
+    return Channel(spec, cusum_threshold(10_000, spec.cusum_k), lambda *sample: emitted.append(sample))
 
 
 def test_channel_calibrates_then_raises_with_onset_and_severity_then_clears():
@@ -139,7 +141,7 @@ def test_a_healthy_range_is_judged_from_its_edge_so_anywhere_inside_stays_quiet(
     def run(edge: float | None, top: float) -> list:
         emitted: list = []
         spec = ChannelSpec("coolant", +1, block_s=1.0, unit="K", sigma_floor=1.0, calibration_blocks=10)
-        channel = Channel(spec, 0.5, cusum_threshold(10_000, 0.5), lambda *s: emitted.append(s), edge)
+        channel = Channel(spec, cusum_threshold(10_000, spec.cusum_k), lambda *s: emitted.append(s), edge)
         t = np.arange(0.0, 300.0, 0.5)
         level = np.where(t < 20, 85.0, np.minimum(85.0 + 0.5 * (t - 20), top))
         for ti, vi in zip(t, level + 0.3 * rng.standard_normal(t.size), strict=True):
@@ -237,6 +239,43 @@ def test_force_balance_holds_the_accelerometer_offset_it_was_frozen_with():
     assert residual(0.009, True) == pytest.approx(0.0, abs=1e-9)
     drift_pct = 100 * mass * 0.003 / (ratio * efficiency * reference)
     assert residual(0.009, False) == pytest.approx(drift_pct, rel=1e-6)
+
+
+def _force_samples(ssi: dict[str, float | None] | None, ssi_until_s: float = 4.0) -> tuple[ForceSample, ...]:
+    """What a calibrating force balance keeps of one instant (t = 2 s, locked in gear at 15 m/s, the
+    estimator's grade 1 % with its offset estimate 0.02 m/s²), given SSI's reading until ``ssi_until_s``."""
+    monitor = HealthMonitor(lambda *sample: None, HealthConfig(0.9, 300.0))
+    monitor.road_load = RoadLoad(9000.0, 900.0, 20.0, 3.0, 0.02)
+    groups = {
+        "EC1": {"EngineReferenceTorque": 1100.0, "EngineMomentOfInertia": 2.5},
+        "ETC1": {"TransShiftInProcess": 0.0, "TorqueConverterLockupEngaged": 1.0},
+        "EBC1": {"BrakePedalPosition": 0.0, "EBSBrakeSwitch": 0.0},
+        "EEC1": {"ActualEnginePctTorque": 40.0, "ActualEnginePctTorqueFrac": 0.0, "EngineSpeed": 1500.0},
+        "EEC3": {"NominalFrictionPctTorque": 5.0},
+    }
+    for t in np.arange(0.0, 4.0, 0.05).tolist():
+        for name, values in groups.items():
+            monitor.on_group(Decoded(name, 0, 0, t, values))
+        if ssi is not None and t < ssi_until_s:
+            monitor.on_group(Decoded("SSI", 0, 0, t, ssi))
+    monitor.on_estimate(Estimate("accelerometer_offset_mps2", 0.02, 4.0, 2.0))
+    for name, value in (("accel_mps2", 0.1), ("speed_mps", 15.0), ("grade", 0.01)):
+        monitor.on_estimate(Estimate(name, value, 4.0, 2.0))
+    return monitor.learned().force_balance.calibration_inputs
+
+
+def test_force_balance_takes_the_slope_sensors_grade_where_the_bus_has_one():
+    """SSI's trusted pitch replaces the estimator's grade, with no accelerometer offset taken out of it;
+    an untrusted pitch (figure of merit 1) is not used, and once a slope sensor has been heard an
+    instant without its reading is not judged on the other grade."""
+    (estimated,) = _force_samples(None)
+    assert (estimated.grade, estimated.accel_offset_mps2) == (0.01, 0.02)
+    (untrusted,) = _force_samples({"PitchAngle": 2.0, "PitchAngleFigureOfMerit": 1.0})
+    assert (untrusted.grade, untrusted.accel_offset_mps2) == (0.01, 0.02)
+    (slope,) = _force_samples({"PitchAngle": 2.0, "PitchAngleFigureOfMerit": 0.0})
+    assert slope.grade == pytest.approx(math.tan(math.radians(2.0)), rel=1e-12)
+    assert slope.accel_offset_mps2 == 0.0
+    assert _force_samples({"PitchAngle": 2.0, "PitchAngleFigureOfMerit": 0.0}, ssi_until_s=1.0) == ()
 
 
 def test_fuel_map_learns_a_smooth_map_then_each_bin_its_factor_and_sees_worn_injectors():

@@ -27,7 +27,7 @@ from pathlib import Path
 
 from emulator.vehicles import load_vehicle
 from fume_agent.health.detectors import shewhart_threshold
-from fume_agent.health.monitor import CHANNELS, CUSUM_K, FALSE_ALARM_MARGIN, HORIZON_S
+from fume_agent.health.monitor import CHANNELS, FALSE_ALARM_MARGIN, HORIZON_S
 from fume_hil import atomic
 from fume_hil.streams import Sample, read_jsonl
 from tools.benchmarks import run_cases
@@ -182,7 +182,9 @@ def main(argv: list[str] | None = None) -> int:
     cycles = tuple(c for c in CYCLES if c != "vecto_long_haul") if args.quick else CYCLES
     shares = PAYLOAD_SHARES[:1] if args.quick else PAYLOAD_SHARES
     print(
-        f"CUSUM k = {CUSUM_K}, ARL0 = {FALSE_ALARM_MARGIN:g} x {HORIZON_S:g} s x {len(CHANNELS)} channels",
+        "CUSUM k "
+        + ", ".join(f"{spec.name} {spec.cusum_k:g}" for spec in CHANNELS)
+        + f"; ARL0 = {FALSE_ALARM_MARGIN:g} x {HORIZON_S:g} s x {len(CHANNELS)} channels",
         file=sys.stderr,
     )
     with tempfile.TemporaryDirectory() as folder:
