@@ -1,5 +1,5 @@
 """The health monitor over real --afap recordings: DM1 round trip, detection delays, no false alarms,
-and an agent resumed from the checkpoint of an earlier healthy drive.
+and an agent resumed from the checkpoint of an earlier healthy drive (LMTV and MRAP).
 
 All recordings are made at once (in parallel) and each replayed once through ``fume-agent replay
 --health``; the tests then judge the health streams against the truth streams.
@@ -80,11 +80,13 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
         return {name: future.result() for name, future in futures.items()}
 
 
-@pytest.fixture(scope="module")
-def resumed(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
-    """An LMTV's healthy VECTO regional drive replayed with a checkpoint; then the same route again (other
-    noise), friction 1.1x from RESUMED_FRICTION_S, replayed by the agent resumed from that checkpoint."""
-    folder = tmp_path_factory.mktemp("resumed")
+@pytest.fixture(scope="module", params=["lmtv", "mrap"])
+def resumed(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
+    """A truck's healthy VECTO regional drive replayed with a checkpoint; then the same route again (other
+    noise), friction 1.1x from RESUMED_FRICTION_S, replayed by the agent resumed from that checkpoint.
+    The LMTV's force balance takes its grade from the accelerometer, the MRAP's from its slope sensor."""
+    vehicle = request.param
+    folder = tmp_path_factory.mktemp(f"resumed_{vehicle}")
     scenario = folder / "friction.toml"
     scenario.write_text(f"[[events]]\nkind = 'friction'\nat_s = {RESUMED_FRICTION_S}\nmultiplier = 1.1\n")
     drives = {"healthy": ("--seed", "4"), "faulty": ("--seed", "3", "--scenario", str(scenario))}
@@ -95,7 +97,7 @@ def resumed(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
                 folder / f"{name}.blf",
                 *(
                     "--vehicle",
-                    "lmtv",
+                    vehicle,
                     "--cycle",
                     "vecto_regional",
                     "--truth",
@@ -109,7 +111,9 @@ def resumed(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
     learned = folder / "agent.checkpoint.json"
     runs = {}
     for name in drives:  # in order: the faulty drive resumes from what the healthy one learned
-        _replay(folder / f"{name}.blf", "lmtv", folder / f"{name}.health.jsonl", "--checkpoint", str(learned))
+        _replay(
+            folder / f"{name}.blf", vehicle, folder / f"{name}.health.jsonl", "--checkpoint", str(learned)
+        )
         runs[name] = {
             "truth": by_name(read_jsonl(folder / f"{name}.truth.jsonl")),
             "health": by_name(read_jsonl(folder / f"{name}.health.jsonl")),
@@ -212,9 +216,10 @@ def test_no_false_alarms_while_healthy(runs):
 
 
 def test_resumed_agent_finds_friction_on_the_motorway_within_60_s_of_driving(resumed):
-    """The issue's floor, met by the force balance of an agent in service: resumed from the earlier
-    drive's checkpoint it judges from its first blocks (a cold one calibrates for its first 540 s, see
-    the benchmark), with the road load learned over the whole route, motorway speeds included."""
+    """The issue's floor, met by the force balance of an agent in service, on the LMTV and on the MRAP:
+    resumed from the earlier drive's checkpoint it judges from its first blocks (a cold one calibrates
+    for its first 540 s, see the benchmark), with the road load learned over the whole route, motorway
+    speeds included."""
     healthy, faulty = resumed["healthy"], resumed["faulty"]
     assert false_alarms(healthy["health"]) == dict.fromkeys(ALARMS, 0)
     assert false_alarms(faulty["health"], RESUMED_FRICTION_S) == dict.fromkeys(ALARMS, 0)
