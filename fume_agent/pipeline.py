@@ -39,7 +39,7 @@ from fume_agent.estimators.offset import (
     orientation_update,
 )
 from fume_agent.estimators.payload import FILTER_KINDS, FilterKind, PayloadAwareFilter
-from fume_agent.signals import FrictionCurve, History
+from fume_agent.signals import FrictionCurve, History, trusted_pitch_deg
 from fume_agent.tvr import Method, tvr_window_init, tvr_window_update
 
 G = 9.80665
@@ -216,9 +216,9 @@ class Pipeline:
             self.specific_force.append(t, v["LongitudinalAcceleration"])
 
     def _on_ssi(self, t: float, v: dict[str, float | None]) -> None:
-        # A figure of merit other than 0 (fully functional) means the pitch is not to be trusted.
-        if v["PitchAngle"] is not None and v["PitchAngleFigureOfMerit"] == 0:
-            self.pitch_deg.append(t, v["PitchAngle"])
+        pitch = trusted_pitch_deg(v)
+        if pitch is not None:
+            self.pitch_deg.append(t, pitch)
 
     def _on_ccvs1(self, t: float, v: dict[str, float | None]) -> None:
         if v["BrakeSwitch"]:

@@ -1,5 +1,5 @@
 """Time-indexed history of decoded signals, for lookups at the (lagged) instants the estimators work on,
-and engine friction (EEC3) as a smooth function of engine speed."""
+engine friction (EEC3) as a smooth function of engine speed, and the trust rule for SSI's pitch."""
 
 from __future__ import annotations
 
@@ -12,6 +12,13 @@ from typing import Any
 import numpy as np
 
 from fume_agent.state_json import finite_array, finite_number
+
+
+def trusted_pitch_deg(ssi: dict[str, float | None]) -> float | None:
+    """SSI's pitch, or None when it is not available or its figure of merit is other than 0 (fully
+    functional): the slope sensor itself says it is not to be trusted."""
+    pitch = ssi["PitchAngle"]
+    return pitch if pitch is not None and ssi["PitchAngleFigureOfMerit"] == 0 else None
 
 
 class History:

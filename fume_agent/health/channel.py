@@ -150,7 +150,6 @@ class Channel:
         mean can sit in the fault's direction, if known."""
         self.spec = spec
         self.healthy_edge = healthy_edge
-        self.k = spec.cusum_k
         self.h = h
         self._emit = emit
         self._blocks = BlockAccumulator(spec.block_s)
@@ -165,6 +164,10 @@ class Channel:
         self.alarm = False
         self.raised = 0
         self.blocks = 0
+
+    @property
+    def k(self) -> float:
+        return self.spec.cusum_k
 
     @property
     def quiet(self) -> bool:

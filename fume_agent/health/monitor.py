@@ -52,7 +52,7 @@ from fume_agent.health.fuel import FuelMap
 from fume_agent.health.learned import ForceBalanceReference, HealthLearned, LaggedLoad
 from fume_agent.health.thermal import WARM_COOLANT_C, OilPressureLaw
 from fume_agent.pipeline import AgentConfig, Estimate
-from fume_agent.signals import History, SpeedMap
+from fume_agent.signals import History, SpeedMap, trusted_pitch_deg
 
 HORIZON_S = 7200.0  # the stated test horizon: two hours of driving
 FALSE_ALARM_MARGIN = 10.0  # ... and an in-control run length ten times that, all channels together
@@ -230,9 +230,9 @@ class HealthMonitor:
         self._update_idle(t)
 
     def _on_ssi(self, t: float, v: dict[str, float | None]) -> None:
-        # A figure of merit other than 0 (fully functional) means the pitch is not to be trusted.
-        if v["PitchAngle"] is not None and v["PitchAngleFigureOfMerit"] == 0:
-            self.slope_grade.append(t, math.tan(math.radians(v["PitchAngle"])))
+        pitch = trusted_pitch_deg(v)
+        if pitch is not None:
+            self.slope_grade.append(t, math.tan(math.radians(pitch)))
 
     def _on_ccvs1(self, t: float, v: dict[str, float | None]) -> None:
         if v["BrakeSwitch"]:
