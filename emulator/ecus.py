@@ -83,7 +83,8 @@ SOURCES: dict[str, Source] = {
     "TransOutputShaftSpeed": lambda s: (
         s["speed_mps"] / s["wheel_radius_m"] * s["final_drive"] * 60 / (2 * math.pi)
     ),
-    "TransInputShaftSpeed": lambda s: s["engine_speed_rpm"] if s["lockup_engaged"] else None,
+    # The turbine's speed sensor: the engine's speed when locked up, its own through the open converter.
+    "TransInputShaftSpeed": lambda s: s["turbine_speed_rpm"],
     # ETC2
     "TransSelectedGear": lambda s: s["gear"],
     "TransActualGearRatio": lambda s: s["gear_ratio"],

@@ -10,6 +10,7 @@ TRUCK_STATE = {
     "driver_demand_pct": 40.0,
     "indicated_torque_pct": 35.0,
     "engine_speed_rpm": 1500.0,
+    "turbine_speed_rpm": 1500.0,
     "max_available_pct": 95.0,
     "friction_torque_pct": 7.0,
     "speed_mps": 15.0,

@@ -110,3 +110,13 @@ def test_nominal_friction_is_the_healthy_engines_whatever_the_wear():
     worn = {"friction_torque_pct": 5.5, "friction_multiplier": 1.1}
     assert SOURCES["NominalFrictionPctTorque"](worn) == pytest.approx(5.0)
     assert SOURCES["NominalFrictionPctTorque"]({"friction_torque_pct": 5.0}) == 5.0
+
+
+def test_etc1_reports_the_turbines_speed_through_the_open_converter():
+    """SPN 161 is the transmission input shaft: the engine's speed when locked up, the turbine's own
+    (here slipping 15 %) when the converter is open, as a real transmission's turbine sensor reads it."""
+    STATE.update(lockup_engaged=0.0, engine_speed_rpm=1400.0, turbine_speed_rpm=1190.0)
+    _, data = _encode("ETC1")
+    values = J1939Decoder().feed(_frame(0x0CF00203, data)).values
+    assert values["TransInputShaftSpeed"] == pytest.approx(1190.0, abs=0.125)
+    assert values["TorqueConverterLockupEngaged"] == 0

@@ -345,11 +345,13 @@ class HealthMonitor:
         )
         if not self._loads or excitation_s > self._loads[-1][0]:
             self._loads.append((excitation_s, load, self._road_load_sigma()))
+        # Older loads than the lagged one are never taken again, held reference or not: dropping them
+        # keeps the list (and the checkpoint) to REFERENCE_LAG_S of them through however long an alarm.
+        while len(self._loads) > 1 and self._loads[1][0] <= excitation_s - REFERENCE_LAG_S:
+            del self._loads[0]
         if self.road_load is None:
             self._take_road_load(*self._loads[-1])
         elif channel.quiet:
-            while len(self._loads) > 1 and self._loads[1][0] <= excitation_s - REFERENCE_LAG_S:
-                del self._loads[0]
             lagged = self._loads[0]
             if self._reference_excitation + REFERENCE_STEP_S <= lagged[0] <= excitation_s - REFERENCE_LAG_S:
                 self._take_road_load(*lagged)

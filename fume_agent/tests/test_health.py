@@ -339,3 +339,32 @@ def test_dtc_list_follows_each_ecus_dm1_by_frame_and_by_bam():
     decoder.feed(can.Message(timestamp=5.0, arbitration_id=frame_id(PGN_DM1, 0), data=bytes(8)[:2] + b"\x6e"))
     assert tracker.counters["dm1_malformed"] == 1
     assert len(tracker.active) == 1
+
+
+def test_the_force_balance_reference_holds_through_an_alarm_without_keeping_every_load_it_skips():
+    """An hour of excitation under an alarm: the reference stays the one taken before it, the lagged
+    loads kept stay within REFERENCE_LAG_S, and once quiet the reference is the estimator's of
+    REFERENCE_LAG_S ago, exactly as if every load had been kept."""
+    from fume_agent.health.monitor import FREEZE_EXCITATION_S, REFERENCE_LAG_S
+
+    monitor = HealthMonitor(lambda *sample: None, HealthConfig(0.9, 300.0))
+    channel = monitor.channels["force_balance"]
+
+    def drive(start_s: float, end_s: float) -> None:
+        for excitation in np.arange(start_s, end_s, 1.0):
+            for name, value in (("mass_kg", 9000.0 + excitation), ("c1_n", 900.0), ("c2_n_per_mps", 20.0)):
+                monitor.on_estimate(Estimate(name, value, excitation, excitation, (value - 50, value + 50)))
+            monitor.on_estimate(Estimate("c3_n_per_mps2", 3.0, excitation, excitation))
+            monitor.on_estimate(Estimate("valid_excitation_s", float(excitation), excitation, excitation))
+
+    drive(0.0, FREEZE_EXCITATION_S + 300.0)
+    assert monitor.road_load is not None
+    held = monitor.road_load
+    channel.alarm = True
+    drive(FREEZE_EXCITATION_S + 300.0, FREEZE_EXCITATION_S + 3900.0)
+    assert monitor.road_load is held
+    assert len(monitor._loads) <= REFERENCE_LAG_S + 2
+    channel.alarm = False
+    now = FREEZE_EXCITATION_S + 3900.0
+    drive(now, now + 1.0)
+    assert monitor.road_load.mass_kg == pytest.approx(9000.0 + now - REFERENCE_LAG_S, abs=1.0)
