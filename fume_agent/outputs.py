@@ -73,7 +73,8 @@ class AdviceSink:
 
 
 class HealthSink:
-    """Alarms, residuals, trouble codes and lamps, as ``health/<name>`` samples."""
+    """Alarms, residuals, trouble codes and lamps, as ``health/<name>`` samples; in Rerun each residual's
+    CUSUM evidence beside it as ``health/cusum/<name>``, with the threshold it alarms at."""
 
     def __init__(self, publisher: StreamPublisher, rerun: RerunLog) -> None:
         self.publisher = publisher
@@ -81,7 +82,12 @@ class HealthSink:
 
     def __call__(self, name: str, value: float, t_sim: float, extra: dict[str, Any]) -> None:
         self.publisher.publish(name, value, t_sim, **extra)
-        self.rerun.scalar(f"health/{name}", extra.get("t_ref", t_sim), value)
+        t = extra.get("t_ref", t_sim)
+        self.rerun.scalar(f"health/{name}", t, value)
+        channel = name.removeprefix("residual/")
+        if channel != name:
+            self.rerun.scalar(f"health/cusum/{channel}", t, extra["g"])
+            self.rerun.scalar(f"health/cusum/{channel}/threshold", t, extra["h"])
 
     def close(self, complete: bool = True) -> None:
         self.publisher.close(complete)

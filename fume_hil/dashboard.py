@@ -24,15 +24,15 @@ ECONOMY = "economy"
 ADVICE_KINDS = ("cruise_speed", "gear", "idle", "harsh_acceleration", "harsh_braking")
 
 
-def _plot(name: str, *series: str | tuple[str, str]) -> rrb.TimeSeriesView:
-    """A time series plot of entity paths (``/**`` globs allowed), each optionally with its legend label."""
+def _plot(name: str, *series: str | tuple[str, str], without: Sequence[str] = ()) -> rrb.TimeSeriesView:
+    """A time series plot of entity paths (``/**`` globs allowed), each optionally with its legend label,
+    less the paths ``without`` names."""
     paths = [entry if isinstance(entry, str) else entry[0] for entry in series]
     labels = {
         f"/{entry[0]}": rr.SeriesLines(names=entry[1]) for entry in series if not isinstance(entry, str)
     }
-    return rrb.TimeSeriesView(
-        name=name, origin="/", contents=[f"+ /{path}" for path in paths], overrides=labels or None
-    )
+    contents = [f"+ /{path}" for path in paths] + [f"- /{path}" for path in without]
+    return rrb.TimeSeriesView(name=name, origin="/", contents=contents, overrides=labels or None)
 
 
 def _estimated(name: str, title: str) -> rrb.TimeSeriesView:
@@ -102,8 +102,17 @@ def blueprint(bus_groups: Sequence[str] = ()) -> rrb.Blueprint:
         ),
         name="fuel & advice",
     )
+    # The agent's health samples (fume_agent/health/): per residual its block z-scores, its CUSUM's
+    # evidence against the threshold, and the alarm itself; the ECUs' trouble codes and lamps.
     health = rrb.Grid(
-        _plot("health residuals and alarms", "health/**"),
+        _plot("CUSUM evidence against its alarm threshold", "health/cusum/**"),
+        _plot("residual blocks (z-score; healthy about 0 ± 1)", "health/residual/**"),
+        _plot(
+            "alarms (1: raised)",
+            "health/**",
+            without=[f"health/{kind}/**" for kind in ("cusum", "residual", "calibration", "dtc", "lamp")],
+        ),
+        _plot("trouble codes and lamps (DM1)", "health/dtc/**", "health/lamp/**"),
         _plot("faults (true)", "truth/fault/**"),
         _plot("coolant (°C)", "bus/ET1/EngineCoolantTemperature"),
         _plot("oil pressure (kPa)", "bus/EFL_P1/EngineOilPressure1"),

@@ -19,6 +19,7 @@ from fume_hil.j1939.transport import BamReceiver
 from fume_hil.streams import read_jsonl
 from tools.health_scoring import ALARMS, detection, false_alarms, fault_onset_s
 from tools.processes import record_afap, replay_offline
+from tools.rrd import entity_rows
 from tools.scoring import by_name
 
 FRICTION_ONSET_S = 400.0  # the HHDDT transient still has half its stops to come
@@ -64,8 +65,14 @@ def _make(folder: Path, name: str) -> dict:
     if duration is not None:
         args += ["--duration", str(duration)]
     record_afap(log, *args)
-    _replay(log, vehicle, health)
-    return {"log": log, "truth": by_name(read_jsonl(truth)), "health": by_name(read_jsonl(health))}
+    rrd = folder / f"{name}.rrd"
+    _replay(log, vehicle, health, "--rerun-save", str(rrd))
+    return {
+        "log": log,
+        "truth": by_name(read_jsonl(truth)),
+        "health": by_name(read_jsonl(health)),
+        "rrd": rrd,
+    }
 
 
 def _replay(log: Path, vehicle: str, health: Path, *extra: str) -> None:
@@ -161,6 +168,23 @@ def test_dm1_round_trip_gives_the_engines_codes_with_spn_fmi_and_count(runs):
     # The model-based coolant alarm comes before the ECU's own amber over-temperature code.
     coolant = next(s for s in run["health"]["coolant_high"] if s.value == 1.0)
     assert coolant.extra["t_ref"] < run["health"]["dtc/00/110.16"][0].extra["t_ref"]
+
+
+def test_the_dashboard_draws_every_residuals_cusum_against_its_threshold(runs):
+    """Saved with --rerun-save, each residual block goes out with its CUSUM's evidence and threshold, the
+    threshold the channel calibrated with; the alarms, apart from them, are there too."""
+    run = runs["friction"]
+    rows = entity_rows(run["rrd"])
+    calibrations = {
+        n.removeprefix("calibration/"): s[-1] for n, s in run["health"].items() if "calibration/" in n
+    }
+    for name, calibration in calibrations.items():
+        residuals = run["health"].get(f"residual/{name}", [])
+        assert residuals, name
+        for entity in (f"residual/{name}", f"cusum/{name}", f"cusum/{name}/threshold"):
+            assert rows[f"/health/{entity}"] == len(residuals), entity
+        assert all(s.extra["h"] == calibration.extra["h"] for s in residuals)
+    assert rows["/health/engine_friction"] == len(run["health"]["engine_friction"])
 
 
 def test_friction_increase_of_10_percent_is_detected_at_the_first_free_idle(runs):

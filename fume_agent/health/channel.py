@@ -257,7 +257,7 @@ class Channel:
         self._starts.append(block.start)
         end = block.end
         _, alarm, run, self._state = cusum(np.array([z]), self.k, self.h, self._state)
-        self._emit(f"residual/{spec.name}", z, end, {"block": block.mean, "g": self._state.g})
+        self._emit(f"residual/{spec.name}", z, end, {"block": block.mean, "g": self._state.g, "h": self.h})
         if alarm[0] and not self.alarm:
             self.alarm = True
             self.raised += 1
