@@ -3,8 +3,10 @@ driving across vehicles × cycles × payloads, each an --afap recording replayed
 
 Faults (steps, each on a healthy run's recording of the same seed): engine friction 1.1x on the VECTO
 regional cycle (few stops: the force balance must find it) and on the HHDDT transient (stop and go:
-the free-idle residual), BSFC 1.05x on VECTO regional. Delay is from the fault's onset to the first
-alarm for it, in seconds of simulation and of driving. Each fault recording is replayed twice: by an
+the free-idle residual), BSFC 1.05x, rolling resistance 1.2x (under-inflated tyres), the thermostat
+stuck open and stuck closed, and the oil pump at 70 % of its delivery, each on VECTO regional. Delay
+is from the fault's onset to the first alarm for it, in seconds of simulation and of driving. Each
+fault recording is replayed twice: by an
 agent started from nothing ("cold", which learns and calibrates on the same drive before it can judge),
 and by one resumed from the checkpoint of an earlier healthy drive of the same truck (VECTO regional,
 another seed, the same payload), as an agent in service is. Baseline, from the same run: a fixed
@@ -55,6 +57,28 @@ FAULTS = {
         ("engine_friction", "force_balance"),
     ),
     "bsfc 1.05x regional": ("vecto_regional", "bsfc", "multiplier = 1.05", 1000.0, ("fuel_efficiency",)),
+    "tyres 1.2x regional": (
+        "vecto_regional",
+        "rolling_resistance",
+        "multiplier = 1.2",
+        900.0,
+        ("force_balance",),
+    ),
+    "thermostat stuck open regional": (
+        "vecto_regional",
+        "thermostat",
+        'state = "stuck_open"',
+        500.0,
+        ("coolant_low",),
+    ),
+    "thermostat stuck closed regional": (
+        "vecto_regional",
+        "thermostat",
+        'state = "stuck_closed"',
+        600.0,
+        ("coolant_high",),
+    ),
+    "oil pump 0.7 regional": ("vecto_regional", "oil_pump_wear", "health = 0.7", 900.0, ("oil_pressure",)),
 }
 
 Streams = dict[str, list[Sample]]
@@ -116,7 +140,9 @@ def learned_case(vehicle: str, folder: str) -> dict[str, float | str]:
 
 def fault_case(name: str, vehicle: str, folder: str) -> dict[str, float | str]:
     cycle, kind, severity, onset, alarms = FAULTS[name]
-    stem = Path(folder) / f"{vehicle}-{name.replace(' ', '_')}"
+    # No dots in the stem: with_suffix would take "1.1x regional" for a suffix, and two faults' files
+    # would share a name.
+    stem = Path(folder) / f"{vehicle}-{name.replace(' ', '_').replace('.', '_')}"
     scenario = stem.with_suffix(".toml")
     scenario.write_text(f'[[events]]\nkind = "{kind}"\nat_s = {onset}\n{severity}\n')
     truth = _record(stem, vehicle, cycle, _payload_kg(vehicle, 0.5), "1", str(scenario))
