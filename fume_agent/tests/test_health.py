@@ -24,6 +24,7 @@ from fume_agent.health.detectors import (
 from fume_agent.health.dtc import DtcTracker
 from fume_agent.health.force_balance import ForceSample, force_balance_residual, force_balance_sensitivity
 from fume_agent.health.fuel import BIN_SAMPLES, FuelMap
+from fume_agent.health.monitor import FREEZE_EXCITATION_S, REFERENCE_LAG_S
 from fume_agent.health.thermal import OilPressureLaw
 from fume_agent.pipeline import Estimate
 from fume_hil.j1939.dm1 import Dtc, Lamps, encode_dm1
@@ -345,8 +346,6 @@ def test_the_force_balance_reference_holds_through_an_alarm_without_keeping_ever
     """An hour of excitation under an alarm: the reference stays the one taken before it, the lagged
     loads kept stay within REFERENCE_LAG_S, and once quiet the reference is the estimator's of
     REFERENCE_LAG_S ago, exactly as if every load had been kept."""
-    from fume_agent.health.monitor import FREEZE_EXCITATION_S, REFERENCE_LAG_S
-
     monitor = HealthMonitor(lambda *sample: None, HealthConfig(0.9, 300.0))
     channel = monitor.channels["force_balance"]
 

@@ -6,12 +6,12 @@ regional cycle (few stops: the force balance must find it) and on the HHDDT tran
 the free-idle residual), BSFC 1.05x, rolling resistance 1.2x (under-inflated tyres), the thermostat
 stuck open and stuck closed, and the oil pump at 70 % of its delivery, each on VECTO regional. Delay
 is from the fault's onset to the first alarm for it, in seconds of simulation and of driving. Each
-fault recording is replayed twice: by an
-agent started from nothing ("cold", which learns and calibrates on the same drive before it can judge),
-and by one resumed from the checkpoint of an earlier healthy drive of the same truck (VECTO regional,
-another seed, the same payload), as an agent in service is. Baseline, from the same run: a fixed
-threshold on each block's z-score with the CUSUM's false-alarm rate (one-sided normal tail 1/ARL0),
-the plain detector the CUSUM is judged against; the table gives the ratio of the two cold delays.
+fault recording is replayed twice: by an agent started from nothing ("cold", which learns and
+calibrates on the same drive before it can judge), and by one resumed from the checkpoint of an
+earlier healthy drive of the same truck (VECTO regional, another seed, the same payload), as an agent
+in service is. Baseline, from the same run: a fixed threshold on each block's z-score with the
+CUSUM's false-alarm rate (one-sided normal tail 1/ARL0), the plain detector the CUSUM is judged
+against; the table gives the ratio of the two cold delays.
 
     python -m tools.benchmarks.health_detection [--quick] [--jobs 2] [--json results.json]
 """
@@ -87,10 +87,16 @@ Streams = dict[str, list[Sample]]
 LEARNED_CYCLE, LEARNED_SEED = "vecto_regional", "2"  # the earlier healthy drive a resumed agent learned on
 
 
+def _file(stem: Path, suffix: str) -> Path:
+    """``stem`` with ``suffix`` added: a case's stem may hold dots ("friction 1.1x regional"), which
+    ``with_suffix`` would take for a suffix to replace, and two cases' files would share a name."""
+    return stem.with_name(stem.name + suffix)
+
+
 def _record(
     stem: Path, vehicle: str, cycle: str, payload_kg: float, seed: str, scenario: str | None
 ) -> Streams:
-    log, truth = stem.with_suffix(".blf"), stem.with_suffix(".truth.jsonl")
+    log, truth = _file(stem, ".blf"), _file(stem, ".truth.jsonl")
     extra = ["--scenario", scenario] if scenario else []
     record_afap(
         log,
@@ -131,28 +137,24 @@ def learned_case(vehicle: str, folder: str) -> dict[str, float | str]:
     """The earlier healthy drive: replayed with a checkpoint, which the fault cases resume from."""
     stem = Path(folder) / f"{vehicle}-learned"
     truth = _record(stem, vehicle, LEARNED_CYCLE, _payload_kg(vehicle, 0.5), LEARNED_SEED, None)
-    health = _replay(
-        stem.with_suffix(".blf"), vehicle, stem.with_suffix(".health.jsonl"), _checkpoint(folder, vehicle)
-    )
-    stem.with_suffix(".blf").unlink()
+    health = _replay(_file(stem, ".blf"), vehicle, _file(stem, ".health.jsonl"), _checkpoint(folder, vehicle))
+    _file(stem, ".blf").unlink()
     return _healthy_figures(f"{vehicle} {LEARNED_CYCLE} seed {LEARNED_SEED} (checkpointed)", truth, health)
 
 
 def fault_case(name: str, vehicle: str, folder: str) -> dict[str, float | str]:
     cycle, kind, severity, onset, alarms = FAULTS[name]
-    # No dots in the stem: with_suffix would take "1.1x regional" for a suffix, and two faults' files
-    # would share a name.
-    stem = Path(folder) / f"{vehicle}-{name.replace(' ', '_').replace('.', '_')}"
-    scenario = stem.with_suffix(".toml")
+    stem = Path(folder) / f"{vehicle}-{name.replace(' ', '_')}"
+    scenario = _file(stem, ".toml")
     scenario.write_text(f'[[events]]\nkind = "{kind}"\nat_s = {onset}\n{severity}\n')
     truth = _record(stem, vehicle, cycle, _payload_kg(vehicle, 0.5), "1", str(scenario))
-    log = stem.with_suffix(".blf")
-    health = _replay(log, vehicle, stem.with_suffix(".health.jsonl"))
+    log = _file(stem, ".blf")
+    health = _replay(log, vehicle, _file(stem, ".health.jsonl"))
     learned = _checkpoint(folder, vehicle)
     resumed: Streams = {}  # no checkpoint: its drive failed, and was reported
     if learned.exists():
-        resumed_from = shutil.copyfile(learned, stem.with_suffix(".checkpoint.json"))
-        resumed = _replay(log, vehicle, stem.with_suffix(".resumed.health.jsonl"), resumed_from)
+        resumed_from = shutil.copyfile(learned, _file(stem, ".checkpoint.json"))
+        resumed = _replay(log, vehicle, _file(stem, ".resumed.health.jsonl"), resumed_from)
     log.unlink()
     delay, driving, alarm = detection(truth, health, kind, alarms)
     baseline = _baseline_delay(truth, health, onset, alarms)
@@ -173,8 +175,8 @@ def healthy_case(vehicle: str, cycle: str, share: float, folder: str) -> dict[st
     payload = _payload_kg(vehicle, share)
     stem = Path(folder) / f"{vehicle}-{cycle.replace(':', '')}-{payload:.0f}"
     truth = _record(stem, vehicle, cycle, payload, "1", None)
-    health = _replay(stem.with_suffix(".blf"), vehicle, stem.with_suffix(".health.jsonl"))
-    stem.with_suffix(".blf").unlink()
+    health = _replay(_file(stem, ".blf"), vehicle, _file(stem, ".health.jsonl"))
+    _file(stem, ".blf").unlink()
     return _healthy_figures(f"{vehicle} {cycle} {payload:.0f} kg", truth, health)
 
 
