@@ -18,7 +18,8 @@ from fume_agent.economy.monitor import WANTED_GROUPS as ECONOMY_GROUPS
 from fume_agent.economy.monitor import EconomyMonitor, TripSummary
 from fume_agent.health import WANTED_GROUPS as HEALTH_GROUPS
 from fume_agent.health import HealthConfig, HealthMonitor, merge_wanted
-from fume_agent.pipeline import WANTED_GROUPS, AgentConfig, Estimate, Pipeline
+from fume_agent.pipeline import WANTED_GROUPS, Pipeline
+from fume_agent.shared_types import AgentConfig, Estimate
 from fume_hil.j1939.ids import PGN_DM1
 
 

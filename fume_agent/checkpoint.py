@@ -24,7 +24,7 @@ from fume_agent.estimators.payload import FILTER_KINDS
 from fume_agent.health import learned as health_learned
 from fume_agent.health.learned import HealthLearned
 from fume_agent.health.monitor import CHANNELS
-from fume_agent.pipeline import LearnedState
+from fume_agent.shared_types import LearnedState
 from fume_agent.state_json import finite_array
 from fume_hil.atomic import partial_path
 from fume_hil.errors import InputError

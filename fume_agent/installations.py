@@ -20,7 +20,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from fume_agent.pipeline import AgentConfig
+from fume_agent.shared_types import AgentConfig
 from fume_hil.errors import InputError, read_text
 from fume_hil.fields import no_unknown_keys, require
 

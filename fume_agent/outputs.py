@@ -8,7 +8,7 @@ from typing import Any
 
 from fume_agent.economy.advisors import Advice
 from fume_agent.economy.monitor import TripSummary
-from fume_agent.pipeline import Estimate
+from fume_agent.shared_types import Estimate
 from fume_hil.streams import StreamPublisher
 from fume_hil.viz import RerunLog
 

@@ -32,7 +32,7 @@ from fume_agent.economy.advisors import (
 )
 from fume_agent.economy.fuel_map import fuel_map_init, fuel_map_rate, fuel_map_update
 from fume_agent.economy.model import EngineLimits, RoadLoad, VehicleModel
-from fume_agent.pipeline import Estimate
+from fume_agent.shared_types import Estimate
 
 TICK_S = 1.0
 ROAD_LOAD_ESTIMATES = ("mass_kg", "c1_n", "c2_n_per_mps", "c3_n_per_mps2")

@@ -51,7 +51,7 @@ from fume_agent.health.force_balance import (
 from fume_agent.health.fuel import FuelMap
 from fume_agent.health.learned import ForceBalanceReference, HealthLearned, LaggedLoad
 from fume_agent.health.thermal import WARM_COOLANT_C, OilPressureLaw
-from fume_agent.pipeline import AgentConfig, Estimate
+from fume_agent.shared_types import AgentConfig, Estimate
 from fume_agent.signals import History, SpeedMap, trusted_pitch_deg
 
 HORIZON_S = 7200.0  # the stated test horizon: two hours of driving

@@ -13,7 +13,8 @@ from fume_agent import checkpoint
 from fume_agent.decoder import Decoded
 from fume_agent.estimators.mass import DEFAULT_DRIFT, parameter_prior, physical
 from fume_agent.estimators.offset import InclinometerOffset, OrientationCheck
-from fume_agent.pipeline import LearnedState, Pipeline
+from fume_agent.pipeline import Pipeline
+from fume_agent.shared_types import LearnedState
 from fume_hil.errors import InputError
 
 

@@ -26,7 +26,7 @@ from fume_agent.health.force_balance import ForceSample, force_balance_residual,
 from fume_agent.health.fuel import BIN_SAMPLES, FuelMap
 from fume_agent.health.monitor import FREEZE_EXCITATION_S, REFERENCE_LAG_S
 from fume_agent.health.thermal import OilPressureLaw
-from fume_agent.pipeline import Estimate
+from fume_agent.shared_types import Estimate
 from fume_hil.j1939.dm1 import Dtc, Lamps, encode_dm1
 from fume_hil.j1939.ids import PGN_DM1, frame_id
 from fume_hil.j1939.transport import bam_frames
