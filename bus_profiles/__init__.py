@@ -330,17 +330,14 @@ def _raw_group(table: Any, ecus: dict[str, EcuProfile], where: str) -> RawGroupP
     table = _table(table, where)
     no_unknown_keys(
         table,
-        {"name", "pgn", "ecu", "period_ms", "priority", "jitter_ms", "destination", "data", "varying"},
+        {"name", "pgn", "ecu", "period_ms", "priority", "jitter_ms", "destination", "data", "text"}
+        | {"varying"},
         where,
     )
     pgn = require(table, "pgn", int, where)
     if not 0 <= pgn < 1 << 18 or ((pgn >> 8) & 0xFF < 0xF0 and pgn & 0xFF):
         raise InputError(f"{where}.pgn", f"{pgn:#x} is not a PGN (18 bits; a PDU1 PGN ends in 00)")
-    text = require(table, "data", str, where)
-    try:
-        data = bytes.fromhex(text)
-    except ValueError:
-        raise InputError(f"{where}.data", f"{text!r} is not hex bytes") from None
+    data = _raw_bytes(table, where)
     if not 1 <= len(data) <= 1785:
         raise InputError(f"{where}.data", f"{len(data)} bytes is outside 1..1785 (the transport's limit)")
     varying = []
@@ -366,6 +363,22 @@ def _raw_group(table: Any, ecus: dict[str, EcuProfile], where: str) -> RawGroupP
         destination=_destination(table, pgn, where),
         varying=tuple(varying),
     )
+
+
+def _raw_bytes(table: dict[str, Any], where: str) -> bytes:
+    """``data`` as hex bytes, or ``text`` as ASCII (the identification groups' make*model*serial*unit*)."""
+    if ("data" in table) == ("text" in table):
+        raise InputError(where, "give data (hex bytes) or text (ASCII), one of them")
+    if "text" in table:
+        text = require(table, "text", str, where)
+        if not text.isascii():
+            raise InputError(f"{where}.text", f"{text!r} is not ASCII")
+        return text.encode("ascii")
+    text = require(table, "data", str, where)
+    try:
+        return bytes.fromhex(text)
+    except ValueError:
+        raise InputError(f"{where}.data", f"{text!r} is not hex bytes") from None
 
 
 def _request(table: Any, ecus: dict[str, EcuProfile], where: str) -> RequestProfile:

@@ -62,6 +62,7 @@ class RunSettings:
     step_s: float = 0.01
     duration_s: float | None = None
     scenario: Scenario | None = None
+    unit: int | None = None  # which truck of the profile realism draws (default: the seed's)
 
     @property
     def mass_kg(self) -> float:
@@ -183,7 +184,9 @@ class Emulation:
         self.settings = settings
         self.plant = plant
         self.engine = engine
-        self.realism = Realism.draw(realism, settings.vehicle, settings.payload_kg, settings.seed)
+        self.realism = Realism.draw(
+            realism, settings.vehicle, settings.payload_kg, settings.seed, settings.unit
+        )
         params = settings.vehicle.parameters_for(settings.payload_kg)
         params.update(self.realism.plant_parameters())  # this unit's tyres and driveline
         params["initial_speed_mps"] = settings.cycle.speed_at(0.0)

@@ -18,6 +18,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any, NamedTuple
 
+from fume_agent import calibration as calibration_file
 from fume_agent.estimators.mass import ParameterState
 from fume_agent.estimators.offset import InclinometerOffset, OrientationCheck
 from fume_agent.estimators.payload import FILTER_KINDS
@@ -27,11 +28,11 @@ from fume_agent.health.monitor import CHANNELS
 from fume_agent.shared_types import LearnedState
 from fume_agent.state_json import finite_array
 from fume_hil.atomic import partial_path
-from fume_hil.errors import InputError
+from fume_hil.errors import InputError, read_json
 
 FORMAT = "fume-agent-checkpoint"
-VERSION = 2
-READS = (1, 2)
+VERSION = 3  # 3: the calibration in force
+READS = (1, 2, 3)
 INTERVAL_S = 1.0  # of frame time, and of wall time, between checkpoints
 
 
@@ -67,6 +68,9 @@ def to_json(learned: LearnedState, vehicle: str, health: HealthLearned | None = 
         "inclinometer": asdict(learned.inclinometer),
         "orientation": asdict(learned.orientation),
         "health": None if health is None else health_learned.to_json(health),
+        "calibration": None
+        if learned.calibration is None
+        else calibration_file.to_json(learned.calibration, vehicle),
     }
 
 
@@ -114,6 +118,9 @@ def from_json(body: Any, vehicle: str, where: str) -> Checkpoint:
             friction_points=[(float(rpm), float(pct)) for rpm, pct in body["friction_points"]],
             inclinometer=InclinometerOffset(**body["inclinometer"]),
             orientation=OrientationCheck(**body["orientation"]),
+            calibration=None
+            if body.get("calibration") is None
+            else calibration_file.from_json(body["calibration"], vehicle, f"{where}: calibration"),
         )
     except (KeyError, TypeError, ValueError) as err:
         raise InputError(where, f"{field}: missing or malformed ({err!s})") from None
@@ -128,17 +135,9 @@ def from_json(body: Any, vehicle: str, where: str) -> Checkpoint:
 
 def load(path: Path, vehicle: str) -> Checkpoint | None:
     """The checkpoint at ``path``; None when there is none yet (a first start)."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
+    if not path.exists():
         return None
-    except OSError as err:
-        raise InputError(str(path), f"cannot read checkpoint ({err})") from None
-    try:
-        body = json.loads(text)
-    except ValueError as err:
-        raise InputError(str(path), f"not JSON ({err})") from None
-    return from_json(body, vehicle, str(path))
+    return from_json(read_json(path, "checkpoint"), vehicle, str(path))
 
 
 def write_atomically(path: Path, body: dict[str, Any]) -> None:

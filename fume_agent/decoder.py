@@ -2,14 +2,13 @@
 
 Messages are matched on PGN (priority ignored), unpacked raw along the layout cantools loaded from
 the DBC, and each raw value is checked against the J1939 ranges before scaling, so not-available and
-error codes become ``None``. A multi-packet group of another revision's length (the 34-byte EC1 of
-older engines) is decoded as far as its bytes go. Malformed traffic is counted by reason, never raised.
+error codes become ``None``. A group of any length is decoded as far as its bytes go (EC1 grew over the
+J1939-71 revisions: 34 bytes on older engines, 40 now; a sender may cut a group short): a parameter
+beyond the received length is not available, which is not an error. Malformed traffic is counted by
+reason, never raised. Identifiers with the reserved EDP bit set are not J1939.
 
-Source guard (on by default): a broadcast group the DBC knows has one sender, the first source
-address heard sending it; the same group from any other address is a spoof, counted as
-``spoofed_<group>_from_0x<sa>`` and not decoded. An address claimed by two different NAMEs is
-contested: from then on nothing from it is decoded (``contested_0x<sa>``), since a listener cannot
-tell the two nodes' frames apart. Identifiers with the reserved EDP bit set are not J1939.
+The decoder decodes every sender alike: which sender to believe is ``source_selection``'s question,
+and what is suspicious ``security``'s; address claims go to ``on_claim``.
 """
 
 from __future__ import annotations
@@ -25,8 +24,6 @@ import cantools
 
 from bus_profiles import load_database
 from fume_hil.j1939.ids import (
-    NULL_ADDRESS,
-    PDU2_MIN_PF,
     PGN_ADDRESS_CLAIMED,
     PGN_REQUEST,
     PGN_TP_CM,
@@ -56,7 +53,6 @@ class _Layout:
     # name, start bit, mask, scale, offset, largest valid raw value
     signals: tuple[tuple[str, int, int, float, float, int], ...]
     wanted: bool
-    broadcast: bool  # PDU2: a status group with one sender (PDU1 commands may come from several)
 
 
 # What an arbitration id means, worked out once (a bus carries a few hundred distinct ids): layout (None
@@ -82,7 +78,6 @@ _GOOD = frozenset(
         "raw_handled",
     }
 )
-_SUSPICIOUS = ("spoofed_", "contested_")
 _finite = math.isfinite  # one name to look up per frame, not two
 
 
@@ -103,9 +98,7 @@ class J1939Decoder:
         self,
         database: cantools.database.Database | None = None,
         wanted: Collection[str] | Mapping[str, Collection[str]] | None = None,
-        guard_sources: bool = True,
     ) -> None:
-        """``guard_sources=False``: decode every group from every source (a dashboard showing a bus)."""
         database = database or load_database()
         self._index: dict[int, _Layout] = {}
         for message in database.messages:
@@ -132,18 +125,14 @@ class J1939Decoder:
                 message.length,
                 signals,
                 wanted is None or message.name in wanted,
-                ((pgn >> 8) & 0xFF) >= PDU2_MIN_PF,
             )
         self.bam = BamReceiver()
         # --- hook: groups outside the DBC (DM1) go, as payload bytes, to whoever parses them itself.
         self.raw_handlers: dict[int, Callable[[int, float, bytes], None]] = {}
         self._routes: dict[int, _Route] = {}
-        self.guard_sources = guard_sources
-        self.owners: dict[int, int] = {}  # broadcast PGN -> the source address that sends it
-        self.claims: dict[int, int] = {}  # source address -> the NAME that claimed it
-        self.contested: set[int] = set()  # addresses claimed by two NAMEs
-        # --- hook: told of every frame the source guard refuses (reason, frame time), to flag it live.
-        self.on_suspicious: Callable[[str, float], None] | None = None
+        # --- hook: told of every address claim (source address, NAME, frame time); a Cannot Claim
+        # comes from the null address.
+        self.on_claim: Callable[[int, int, float], None] | None = None
         # The per-frame outcomes are plain ints (a Counter update costs more than the rest of a
         # frame's routing); the rare ones go to the Counter. ``counters`` merges them.
         self._frames = 0
@@ -181,11 +170,9 @@ class J1939Decoder:
         if layout is not None and layout.wanted and len(data) == layout.length:
             return self._unpack(layout, pgn, source, frame.timestamp, data)
         if layout is not None:
-            return self._decode(pgn, source, frame.timestamp, data)  # counts why it is not unpacked
+            return self._decode(pgn, source, frame.timestamp, data)  # not wanted, or of another length
         if refused is not None:
             self._other[refused] += 1
-            if self.on_suspicious is not None and refused.startswith(_SUSPICIOUS):
-                self.on_suspicious(refused, frame.timestamp)
             return None
         if pgn == PGN_TP_CM:
             self._other["transport"] += 1
@@ -197,9 +184,7 @@ class J1939Decoder:
             done = self.bam.on_dt(source, bytes(data), frame.timestamp)
             if done is None:
                 return None
-            if self._spoofed(done.pgn, done.source, done.timestamp):
-                return None
-            return self._decode(done.pgn, done.source, done.timestamp, done.data, reassembled=True)
+            return self._decode(done.pgn, done.source, done.timestamp, done.data)
         if pgn == PGN_ADDRESS_CLAIMED:
             self._on_claim(source, data, frame.timestamp)
             return None
@@ -212,46 +197,20 @@ class J1939Decoder:
         refused = None
         if arbitration_id & EDP_BIT:
             layout, refused = None, "reserved_edp_bit"
-        elif fid.source in self.contested:
-            layout, refused = None, f"contested_0x{fid.source:02x}"
-        elif layout is not None and self.guard_sources and layout.broadcast:
-            owner = self.owners.setdefault(fid.pgn, fid.source)
-            if owner != fid.source:
-                layout, refused = None, f"spoofed_{layout.name}_from_0x{fid.source:02x}"
         route = (layout, fid.pgn, fid.source, fid.destination, refused)
         if len(self._routes) < _MAX_ROUTES:
             self._routes[arbitration_id] = route
         return route
 
-    def _spoofed(self, pgn: int, source: int, timestamp: float) -> bool:
-        """For a group reassembled from transport: whether it came from another than its sender."""
-        layout = self._index.get(pgn)
-        if layout is None or not self.guard_sources or not layout.broadcast:
-            return False
-        if self.owners.setdefault(pgn, source) == source:
-            return False
-        self._suspect(f"spoofed_{layout.name}_from_0x{source:02x}", timestamp)
-        return True
-
     def _on_claim(self, source: int, data: bytes | bytearray, timestamp: float) -> None:
-        """A second NAME at a claimed address: a node that does not yield, or one that pretends."""
         if len(data) != 8:
             self._other["bad_length_address_claim"] += 1
             return
-        name = int.from_bytes(data, "little")
-        # A Cannot Claim (from the null address) names no address.
-        if source >= NULL_ADDRESS or not self.guard_sources or self.claims.setdefault(source, name) == name:
-            self._other["network_management"] += 1
-            return
-        self.contested.add(source)
-        self._suspect(f"contested_0x{source:02x}", timestamp)
-        # Routes already worked out for this address would still let its frames through.
-        self._routes = {i: r for i, r in self._routes.items() if r[2] != source}
+        self._other["network_management"] += 1
+        if self.on_claim is not None:
+            self.on_claim(source, int.from_bytes(data, "little"), timestamp)
 
-    def _decode(
-        self, pgn: int, source: int, timestamp: float, data: bytes | bytearray, reassembled: bool = False
-    ) -> Decoded | None:
-        """``reassembled``: the data came by the transport protocol, whose length the sender chose."""
+    def _decode(self, pgn: int, source: int, timestamp: float, data: bytes | bytearray) -> Decoded | None:
         layout = self._index.get(pgn)
         if layout is None:
             # --- hook: raw_handlers (see __init__)
@@ -263,18 +222,14 @@ class J1939Decoder:
             # --- end of hook
             self._other["network_management" if pgn in NETWORK_MANAGEMENT else "unknown_pgn"] += 1
             return None
-        # A multi-packet group grew over the J1939-71 revisions (EC1: 34 bytes on older engines, 40 now):
-        # what an older or newer sender sends by transport is decoded as far as it goes.
-        revision = reassembled and layout.length > 8 and len(data) > 8
-        if len(data) != layout.length and not revision:
-            self._other[f"bad_length_{layout.name}"] += 1
-            return None
         if not layout.wanted:
             self._not_wanted += 1
             return None
-        decoded = self._unpack(layout, pgn, source, timestamp, data)
-        if len(data) < layout.length:
-            present = 8 * len(data)
+        # Another length than the DBC's: bytes past the layout are another revision's, and a parameter
+        # the received bytes do not reach is not available.
+        decoded = self._unpack(layout, pgn, source, timestamp, data[: layout.length])
+        present = 8 * len(data)
+        if present < 8 * layout.length:
             for name, start, mask, *_ in layout.signals:
                 if start + mask.bit_length() > present:
                     decoded.values[name] = None
@@ -293,11 +248,6 @@ class J1939Decoder:
         self._decoded += 1
         return _make_decoded(Decoded, (layout.name, pgn, source, timestamp, values))
 
-    def _suspect(self, reason: str, timestamp: float) -> None:
-        self._other[reason] += 1
-        if self.on_suspicious is not None:
-            self.on_suspicious(reason, timestamp)
-
     def count(self, reason: str) -> int:
         """Frames counted under one of the rare outcomes (a refusal's reason)."""
         return self._other[reason]
@@ -312,16 +262,8 @@ class J1939Decoder:
         return counts["frames"] + self.bam.counters["tp_bam_complete"] - outcomes
 
     def malformed(self) -> int:
-        """Frames that break the rules (suspicious ones apart)."""
-        return sum(
-            count
-            for reason, count in self.report().items()
-            if reason not in _GOOD and not reason.startswith(_SUSPICIOUS)
-        )
-
-    def suspicious(self) -> int:
-        """Frames refused by the source guard: spoofed groups and frames from contested addresses."""
-        return sum(count for reason, count in self.report().items() if reason.startswith(_SUSPICIOUS))
+        """Frames that break the rules."""
+        return sum(count for reason, count in self.report().items() if reason not in _GOOD)
 
     def report(self) -> dict[str, int]:
         counts = dict(self.counters)

@@ -8,6 +8,19 @@ rotating mass of the wheels referred to the road (J_w / r², which the force bal
 the tyres' C_rr and a prior for the mass. Engine inertia is not here: the engine publishes it in EC1
 (SPN 1794). None of it comes from the emulator's vehicle files: an installer's figure is uncertain, and
 the plant it describes is one unit of the type.
+
+``[engine]`` is what the engine says about itself on the bus (its component identification's make and
+model, its reference torque), which ``fume_agent.identify`` checks the bus against. ``[health]`` holds
+the health monitor's settings that depend on the truck. Which of them a real installation must
+calibrate on its truck rather than read off a sheet:
+
+- ``standstill_kph``: the wheel-based speed below which the truck stands; the emulated CCVS1 has
+  0.07 km/h of noise at a stop, a real ABS sensor reads 0 below its minimum frequency (1-2 km/h).
+- ``idle_brake_pct``: the brake pedal position (EBC1) from which the transmission frees the engine at
+  a stop (the engine-friction check idles on it); the emulated transmission's is about 5 %.
+- ``thermostat_opens_c`` and ``fan_engages_c`` come from the engine's spec sheet (the thermostat's
+  stated start-to-open temperature, the fan clutch's engagement); a replaced thermostat of another
+  rating changes them.
 """
 
 from __future__ import annotations
@@ -15,7 +28,7 @@ from __future__ import annotations
 import math
 import re
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -25,6 +38,12 @@ from fume_hil.errors import InputError, read_text
 from fume_hil.fields import no_unknown_keys, require
 
 DATA = "installations_data"
+# EEC1's actual percent torque is the engine ECU's estimate from its fuelling map, not a measurement:
+# in-use checks against shaft torque meters find a few percent to about 10 % of reading [U].
+TORQUE_REPORT_SIGMA = 0.05
+# Fan, air compressor, alternator and A/C take engine power EEC3's nominal friction does not include:
+# 0-6 % of the tractive force by duty and weather [U].
+ACCESSORY_SIGMA = 0.02
 INCH_M = 0.0254
 # ETRTO/TRA metric designation: section width (mm) / aspect ratio (%) R rim diameter (in).
 DESIGNATION = re.compile(r"(?P<width>\d{3})/(?P<aspect>\d{2})R(?P<rim>\d{2}(?:\.5)?)")
@@ -66,6 +85,28 @@ class Figure:
 
 
 @dataclass(frozen=True)
+class EngineIdentity:
+    """What the engine reports about itself: component identification (make, model; None: any) and the
+    EC1 reference torque."""
+
+    reference_torque_nm: Figure
+    make: str | None = None
+    model: str | None = None
+    source: str = ""
+
+
+@dataclass(frozen=True)
+class HealthSettings:
+    thermostat_opens_c: Figure
+    fan_engages_c: Figure
+    standstill_kph: Figure
+    idle_brake_pct: Figure
+
+
+ET1_STEP_C = 1.0  # ET1 reads the coolant in whole kelvin: the regulated band's top is a step above the fan's
+
+
+@dataclass(frozen=True)
 class Installation:
     vehicle: str  # the vehicle type's name (zenoh id and checkpoint default)
     description: str
@@ -80,6 +121,9 @@ class Installation:
     crr: Figure
     curb_mass_kg: Figure
     payload_kg: Figure
+    engine: EngineIdentity | None = None  # None: the file names no engine, the bus is not checked
+    health: HealthSettings | None = None  # None: AgentConfig's defaults (the emulated trucks')
+    vin: str | None = None  # a unit's installation: the VIN on its plate (vehicle identification)
 
     @property
     def free_radius_m(self) -> float:
@@ -108,13 +152,36 @@ class Installation:
         unknown (the estimator's prior is ±50 %, which spans empty to full)."""
         return self.curb_mass_kg.value + self.payload_kg.value / 2.0
 
+    @property
+    def tractive_gain_sigma(self) -> float:
+        """How well the force computed from these figures is known, relative: the driveline efficiency's,
+        the engine's torque report's, twice the rolling radius's (wheel speed scales both the speed the
+        force is divided by and the acceleration it is set against) and the accessories' share, in
+        quadrature."""
+        efficiency = self.driveline_efficiency.one_sigma() / self.driveline_efficiency.value
+        radius = self.rolling_radius_factor.one_sigma() / self.rolling_radius_factor.value
+        return math.sqrt(efficiency**2 + TORQUE_REPORT_SIGMA**2 + (2 * radius) ** 2 + ACCESSORY_SIGMA**2)
+
     def agent_config(self) -> AgentConfig:
-        return AgentConfig(
+        config = AgentConfig(
             driveline_efficiency=self.driveline_efficiency.value,
             wheel_rotating_mass_kg=self.rotating_mass_kg.value,
             prior_mass_kg=self.prior_mass_kg,
             tyre_crr=self.crr.value,
             tyre_crr_sigma=self.crr.one_sigma(),
+            tractive_gain_sigma=self.tractive_gain_sigma,
+            # What the truck can weigh: empty, to half again over its rated payload (overloaded).
+            mass_range_kg=(self.curb_mass_kg.value, self.curb_mass_kg.value + 1.5 * self.payload_kg.value),
+        )
+        if self.health is None:
+            return config
+        health = self.health
+        return replace(
+            config,
+            coolant_regulated_min_c=health.thermostat_opens_c.value,
+            coolant_regulated_max_c=health.fan_engages_c.value + ET1_STEP_C,
+            standstill_kph=health.standstill_kph.value,
+            idle_brake_pct=health.idle_brake_pct.value,
         )
 
 
@@ -189,7 +256,17 @@ def load_installation(name_or_path: str | Path) -> Installation:
     """A shipped installation by vehicle name, or a file (a Path, or a name ending in ``.toml``); every
     problem is one InputError line naming the file and field."""
     source, raw = _read(name_or_path)
-    top = {"vehicle", "description", "tyre", "driveline", "rolling_resistance", "mass"}
+    top = {
+        "vehicle",
+        "description",
+        "vin",
+        "tyre",
+        "driveline",
+        "rolling_resistance",
+        "mass",
+        "engine",
+        "health",
+    }
     no_unknown_keys(raw, top, source)
     vehicle = _field(raw, "vehicle", str, source)
     description = _field(raw, "description", str, source)
@@ -212,6 +289,9 @@ def load_installation(name_or_path: str | Path) -> Installation:
     no_unknown_keys(resistance, {"crr"}, f"{source}: rolling_resistance")
     mass = _table(raw, "mass", source)
     no_unknown_keys(mass, {"curb_kg", "payload_kg"}, f"{source}: mass")
+    vin = raw.get("vin")
+    if vin is not None and (not isinstance(vin, str) or not vin.strip() or len(vin) > 200):
+        raise InputError(f"{source}: vin", f"expected the VIN as text, got {vin!r}")
     return Installation(
         vehicle=vehicle,
         description=description,
@@ -226,7 +306,49 @@ def load_installation(name_or_path: str | Path) -> Installation:
         crr=_figure(resistance, "crr", f"{source}: rolling_resistance", 0.001, 0.05),
         curb_mass_kg=_figure(mass, "curb_kg", f"{source}: mass", 500.0, 60_000.0),
         payload_kg=_figure(mass, "payload_kg", f"{source}: mass", 0.0, 60_000.0),
+        engine=_engine(raw, source),
+        health=_health(raw, source),
+        vin=vin.strip() if vin is not None else None,
     )
+
+
+def _engine(raw: dict[str, Any], source: str) -> EngineIdentity | None:
+    if "engine" not in raw:
+        return None
+    where = f"{source}: engine"
+    engine = _table(raw, "engine", source)
+    no_unknown_keys(engine, {"make", "model", "make_source", "reference_torque_nm"}, where)
+    make = _field(engine, "make", str, where) if "make" in engine else None
+    model = _field(engine, "model", str, where) if "model" in engine else None
+    if make is not None and len(make.strip()) > 5:
+        raise InputError(f"{where}.make", f"{make!r} is longer than CI's 5-character make (SPN 586)")
+    if model is not None and make is None:
+        raise InputError(where, "a model without its make")
+    return EngineIdentity(
+        _figure(engine, "reference_torque_nm", where, 50.0, 64_255.0),
+        make.strip() if make else None,
+        model.strip() if model else None,
+        _field(engine, "make_source", str, where) if make is not None else "",
+    )
+
+
+def _health(raw: dict[str, Any], source: str) -> HealthSettings | None:
+    if "health" not in raw:
+        return None
+    where = f"{source}: health"
+    health = _table(raw, "health", source)
+    no_unknown_keys(
+        health, {"thermostat_opens_c", "fan_engages_c", "standstill_kph", "idle_brake_pct"}, where
+    )
+    settings = HealthSettings(
+        _figure(health, "thermostat_opens_c", where, 60.0, 100.0),
+        _figure(health, "fan_engages_c", where, 70.0, 115.0),
+        _figure(health, "standstill_kph", where, 0.05, 5.0),
+        _figure(health, "idle_brake_pct", where, 0.0, 100.0),
+    )
+    if settings.fan_engages_c.value <= settings.thermostat_opens_c.value:
+        raise InputError(f"{where}.fan_engages_c", "is not above thermostat_opens_c")
+    return settings
 
 
 def installation(name_or_path: str | Path) -> AgentConfig:

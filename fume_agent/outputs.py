@@ -1,5 +1,5 @@
-"""Where the agent's estimates, advice and health samples go: zenoh, JSON Lines files and Rerun, each
-through one sink."""
+"""Where the agent's estimates, advice, health samples and security reports go: zenoh, JSON Lines files
+and Rerun, each through one sink."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ from typing import Any
 
 from fume_agent.economy.advisors import Advice
 from fume_agent.economy.monitor import TripSummary
+from fume_agent.security import SecurityReport
 from fume_agent.shared_types import Estimate
 from fume_hil.streams import StreamPublisher
 from fume_hil.viz import RerunLog
@@ -88,6 +89,26 @@ class HealthSink:
         if channel != name:
             self.rerun.scalar(f"health/cusum/{channel}", t, extra["g"])
             self.rerun.scalar(f"health/cusum/{channel}/threshold", t, extra["h"])
+
+    def close(self, complete: bool = True) -> None:
+        self.publisher.close(complete)
+
+
+class SecuritySink:
+    """Suspicious traffic on ``fume/<vehicle>/security`` (the sample's name is the report's kind, its value
+    the address, the rest its fields: NAMEs, group ...), into a JSON Lines file, into Rerun as
+    ``security/<kind>/<address>`` (1 at each report), and on stderr unless quiet."""
+
+    def __init__(self, publisher: StreamPublisher, rerun: RerunLog, quiet: bool) -> None:
+        self.publisher = publisher
+        self.rerun = rerun
+        self.quiet = quiet
+
+    def __call__(self, report: SecurityReport) -> None:
+        self.publisher.publish(report.kind, float(report.address), report.t, **report.fields())
+        self.rerun.scalar(f"security/{report.kind}/{report.address:02x}", report.t, 1.0)
+        if not self.quiet:
+            print(f"security: {report.describe()}", file=sys.stderr)
 
     def close(self, complete: bool = True) -> None:
         self.publisher.close(complete)

@@ -15,14 +15,21 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from fume_agent.decoder import Decoded
 from fume_agent.estimators.grade import SMOOTHING_LAG_S, grade_filter_init, grade_filter_update
-from fume_agent.estimators.mass import (
+from fume_agent.estimators.joint_grade import (
+    EXCITATION_LAG_SAMPLES,
     JOINT_GRADE_DRIFT,
+    Level,
+    excited,
+    inv_mass_bounds,
+)
+from fume_agent.estimators.mass import (
+    ParameterState,
     PhysicalEstimate,
     parameter_prior,
     physical,
@@ -38,9 +45,10 @@ from fume_agent.estimators.offset import (
     orientation_update,
 )
 from fume_agent.estimators.payload import FILTER_KINDS, FilterKind, PayloadAwareFilter
-from fume_agent.shared_types import AgentConfig, Estimate, LearnedState
-from fume_agent.signals import FrictionCurve, History, trusted_pitch_deg
+from fume_agent.shared_types import AgentConfig, Calibration, Estimate, LearnedState
+from fume_agent.signals import FrictionCurve, History
 from fume_agent.tvr import tvr_window_init, tvr_window_update
+from fume_agent.vehicle_state import ResumedEngineConstants, VehicleState
 
 G = 9.80665
 SPEED_PERIOD_S = 0.1  # CCVS1
@@ -64,28 +72,29 @@ INCLINOMETER_MIN_S = 10.0  # of pitch comparisons before the inclinometer's offs
 # bridges only short dropouts; what the filters have learned is kept. Longer than a loaded machine's
 # hiccups, which TVR bridges well enough.
 OUTAGE_S = 3.0
+# Floors under a calibration's sigmas (see Pipeline.calibration) [U].
+MIN_GAIN_SIGMA = 0.01
+MIN_CRR_SIGMA = 0.0005
 
 
 @dataclass
-class Pipeline:
+class Pipeline(ResumedEngineConstants):
     emit: Callable[[Estimate], None]
     config: AgentConfig = field(default_factory=AgentConfig)
+    # The decoded vehicle state it reads; None: its own, fed by on_group (the pipeline run alone).
+    vehicle_state: VehicleState | None = None
 
     def __post_init__(self) -> None:
-        self.torque_pct = History()
-        self.engine_rpm = History()
+        self._use_calibrated_tyres()
+        self._feeds_state = self.vehicle_state is None
+        self.state = VehicleState(WANTED_GROUPS) if self.vehicle_state is None else self.vehicle_state
         self.friction = FrictionCurve()
-        self.shifting = History()
-        self.unlocked = History()
-        self.braking = History()
         self.grade = History()
         self.grade_sigma = History()
-        self.specific_force = History()
-        self.pitch_deg = History()
+        self._no_accelerometer = History()  # what the accelerometer reads when it is not to be used
         self._inclinometer = InclinometerOffset()
         self._orientation = OrientationCheck()
-        self.reference_torque_nm: float | None = None
-        self.engine_inertia_kgm2 = 0.0
+        # Resumed from a checkpoint, until EC1 is heard.
         self._speed_t: list[float] = []
         self._newest_speed_t = -math.inf
         self.speed_out_of_order = 0
@@ -95,6 +104,8 @@ class Pipeline:
         self._grade_filter = grade_filter_init()
         self._filters: dict[FilterKind, PayloadAwareFilter] = {}
         self.joint_grade: bool | None = None  # decided once the first speed samples are in
+        # The last (t, force, valid) rows of the joint filter's batch: a force step may span two batches.
+        self._excitation_tail: list[tuple[float, float, bool]] = []
         self._stopped_since: float | None = None
         self._resumed = False  # publish what was resumed from at the first group heard
         self.outages = 0
@@ -102,9 +113,23 @@ class Pipeline:
         self.samples = 0
         self.accepted = 0
 
+    def _use_calibrated_tyres(self) -> None:
+        """The truck's own rolling resistance, as a drive at known mass measured it, for the tyres'."""
+        calibration = self.config.calibration
+        if calibration is not None and self.config.calibration_mass_kg is None:
+            self.config = replace(self.config, tyre_crr=calibration.crr, tyre_crr_sigma=calibration.crr_sigma)
+
+    # --- the vehicle state it reads ----------------------------------------------------------
+
+    @property
+    def specific_force(self) -> History:
+        return self.state.specific_force if self.config.use_accelerometer else self._no_accelerometer
+
     # --- input --------------------------------------------------------------------------------
 
     def on_group(self, group: Decoded) -> None:
+        if self._feeds_state:
+            self.state.feed(group)
         t = group.timestamp
         self.newest_frame_time = max(self.newest_frame_time, t)
         if self._resumed:
@@ -114,48 +139,17 @@ class Pipeline:
         if handler is not None:
             handler(self, t, group.values)
 
-    def _on_eec1(self, t: float, v: dict[str, float | None]) -> None:
-        pct, frac = v["ActualEnginePctTorque"], v["ActualEnginePctTorqueFrac"]
-        if pct is not None:
-            self.torque_pct.append(t, pct + (frac or 0.0))
-        if v["EngineSpeed"] is not None:
-            self.engine_rpm.append(t, v["EngineSpeed"])
-
     def _on_eec3(self, t: float, v: dict[str, float | None]) -> None:
-        rpm = self.engine_rpm.at(t)
+        rpm = self.state.engine_rpm.at(t)
         if v["NominalFrictionPctTorque"] is not None and rpm is not None:
             self.friction.add(rpm, v["NominalFrictionPctTorque"])
 
-    def _on_ec1(self, t: float, v: dict[str, float | None]) -> None:
-        if v["EngineReferenceTorque"]:
-            self.reference_torque_nm = v["EngineReferenceTorque"]
-        if v["EngineMomentOfInertia"] is not None:
-            self.engine_inertia_kgm2 = v["EngineMomentOfInertia"]
-
-    def _on_etc1(self, t: float, v: dict[str, float | None]) -> None:
-        # A state the transmission cannot report counts against using the sample.
-        shifting = v["TransShiftInProcess"]
-        self.shifting.append_change(t, 1.0 if shifting is None else shifting)
-        lockup = v["TorqueConverterLockupEngaged"]
-        self.unlocked.append_change(t, 1.0 if lockup is None else 1.0 - lockup)
-
-    def _on_ebc1(self, t: float, v: dict[str, float | None]) -> None:
-        pedal, switch = v["BrakePedalPosition"], v["EBSBrakeSwitch"]
-        self.braking.append_change(t, 1.0 if (switch or 0) > 0 or (pedal or 0) > 1.0 else 0.0)
-
     def _on_vdc2(self, t: float, v: dict[str, float | None]) -> None:
+        # Each sample goes to the grade filter's next batch (the state holds its history).
         if v["LongitudinalAcceleration"] is not None and self.config.use_accelerometer:
             self._grade_input.append((t, v["LongitudinalAcceleration"], False))
-            self.specific_force.append(t, v["LongitudinalAcceleration"])
-
-    def _on_ssi(self, t: float, v: dict[str, float | None]) -> None:
-        pitch = trusted_pitch_deg(v)
-        if pitch is not None:
-            self.pitch_deg.append(t, pitch)
 
     def _on_ccvs1(self, t: float, v: dict[str, float | None]) -> None:
-        if v["BrakeSwitch"]:
-            self.braking.append_change(t, 1.0)
         speed = v["WheelBasedVehicleSpeed"]
         if speed is None:
             return
@@ -180,7 +174,11 @@ class Pipeline:
             if self._stopped_since is None:
                 self._stopped_since = t
             return
-        if self._stopped_since is not None and t - self._stopped_since >= self.config.payload_stop_s:
+        if (
+            self._stopped_since is not None
+            and t - self._stopped_since >= self.config.payload_stop_s
+            and self.config.calibration_mass_kg is None  # a calibration drive's mass is known throughout
+        ):
             for mass_filter in self._filters.values():
                 mass_filter.parked()
         self._stopped_since = None
@@ -208,12 +206,21 @@ class Pipeline:
 
     def _start_filters(self, joint_grade: bool) -> None:
         self.joint_grade = joint_grade
+        gain, _ = self._gain()
+        known = self.config.calibration_mass_kg
         prior = parameter_prior(
-            prior_mass_kg=self.config.prior_mass_kg + self.config.wheel_rotating_mass_kg,
+            # The filter's first parameter is k/m (see _gain): its prior, k's over the prior mass.
+            prior_mass_kg=(
+                (self.config.prior_mass_kg if known is None else known) + self.config.wheel_rotating_mass_kg
+            )
+            / gain,
+            prior_crr=self.config.tyre_crr,
             joint_grade=self.joint_grade,
             offset_sigma_mps2=0.0 if self.joint_grade else MOUNTING_SIGMA_MPS2,
         )
-        for kind in FILTER_KINDS:
+        # RLS's one forgetting factor cannot follow a road's grade (it published null in 34 of 36 runs
+        # without an accelerometer): there only the Kalman filter runs.
+        for kind in ("kalman",) if self.joint_grade else FILTER_KINDS:
             mass_filter = PayloadAwareFilter(kind, prior)
             if self.joint_grade:
                 mass_filter.drift = JOINT_GRADE_DRIFT
@@ -227,10 +234,16 @@ class Pipeline:
             t_out, grade, sigma, self._grade_filter = grade_filter_update(
                 t_in, value, is_speed, self._grade_filter
             )
-            for ti, gi, si in zip(t_out.tolist(), grade.tolist(), sigma.tolist(), strict=True):
+            live = []
+            for ti, gi, si, speed in zip(
+                t_out.tolist(), grade.tolist(), sigma.tolist(), is_speed, strict=True
+            ):
                 if math.isfinite(gi):
                     self.grade.append(ti, gi)
                     self.grade_sigma.append(ti, si)
+                    if speed:
+                        live.append((ti, gi, si))
+            self._emit_live_grade(live)
         self._grade_input.clear()
         t_out, a_out, s_out, self._tvr = tvr_window_update(
             np.asarray(self._speed_t),
@@ -270,13 +283,13 @@ class Pipeline:
             and self._engine_inertia_share(t, speed) <= MAX_ENGINE_INERTIA_SHARE
             and force > MIN_EXCITATION_MPS2 * self.config.prior_mass_kg
             and speed > MIN_SPEED_MPS
-            and not self.braking.any_above(t - GUARD_S, t + GUARD_S, 0.5)
-            and not self.shifting.any_above(t - SETTLE_S, t + GUARD_S, 0.5)
-            and not self.unlocked.any_above(t - SETTLE_S, t + GUARD_S, 0.5)
+            and not self.state.braking.any_above(t - GUARD_S, t + GUARD_S, 0.5)
+            and not self.state.shifting.any_above(t - SETTLE_S, t + GUARD_S, 0.5)
+            and not self.state.unlocked.any_above(t - SETTLE_S, t + GUARD_S, 0.5)
             and self._derivative_agrees(measured, accel, grade)
         )
         if not self.joint_grade:
-            pitch = self.pitch_deg.mean(t - 0.05, t + 0.05)
+            pitch = self.state.pitch_deg.mean(t - 0.05, t + 0.05)
             if pitch is not None:
                 self._inclinometer = inclinometer_update(
                     self._inclinometer, t, G * math.sin(math.atan(grade)), pitch
@@ -285,7 +298,7 @@ class Pipeline:
 
     def _engine_inertia_share(self, t: float, speed: float) -> float:
         """J_e·(ω/v)² over the prior mass: how much of the inertia is the engine's at this ratio."""
-        rpm = self.engine_rpm.at(t)
+        rpm = self.state.engine_rpm.at(t)
         if rpm is None or speed <= 0:
             return math.inf
         ratio = rpm * (2 * math.pi / 60) / speed
@@ -305,38 +318,96 @@ class Pipeline:
         t, accel, speed, grade, force, valid = (np.array(column) for column in zip(*rows, strict=True))
         phi = regressor(np.nan_to_num(force), speed, None if self.joint_grade else np.sin(np.arctan(grade)))
         if self.joint_grade:
-            tracks = self._update_filters(phi, accel, valid)
-            estimate = physical(self._filters[self.primary_filter].state, self.config.wheel_rotating_mass_kg)
+            tracks = self._update_filters(phi, accel, valid, self._joint_levels(t, speed, force, valid))
+            estimate = self._physical(self._filters[self.primary_filter].state)
             offset, offset_sigma = 0.0, 0.0
             grade, grade_sigma = self._joint_grade(tracks[self.primary_filter][:, 4], estimate)
         else:
-            # The grade needs only the offset, known from the filters as they were: publish it before
-            # updating them (live, this is the frame-to-estimate latency).
-            before = physical(self._filters[self.primary_filter].state, self.config.wheel_rotating_mass_kg)
-            offset, offset_sigma = self._accelerometer_offset(before)
-            # The grade filter's grade, less the mounting offset it could not tell from road.
-            grade = np.tan(np.arcsin(np.clip(np.sin(np.arctan(grade)) - offset / G, -0.95, 0.95)))
-            filter_sigma = [self.grade_sigma.at(ti + SMOOTHING_LAG_S) or math.nan for ti in t.tolist()]
-            grade_sigma = np.hypot(np.array(filter_sigma), offset_sigma / G)
+            # (The grade went out as the grade filter made it: _emit_live_grade.)
+            offset, offset_sigma = self._accelerometer_offset(
+                self._physical(self._filters[self.primary_filter].state)
+            )
         newest = self.newest_frame_time
-        for ti, ai, vi, gi, si in zip(
-            t.tolist(), accel.tolist(), speed.tolist(), grade.tolist(), grade_sigma.tolist(), strict=True
-        ):
+        for ti, ai, vi in zip(t.tolist(), accel.tolist(), speed.tolist(), strict=True):
             self.emit(Estimate("accel_mps2", ai, newest, ti))
             self.emit(Estimate("speed_mps", vi, newest, ti))
-            self.emit(Estimate("grade", gi, newest, ti, (gi - 1.96 * si, gi + 1.96 * si)))
+        if self.joint_grade:
+            for ti, gi, si in zip(t.tolist(), grade.tolist(), grade_sigma.tolist(), strict=True):
+                self.emit(Estimate("grade", gi, newest, ti, (gi - 1.96 * si, gi + 1.96 * si)))
         if not self.joint_grade:
             self._update_filters(phi, accel, valid)
-            estimate = physical(self._filters[self.primary_filter].state, self.config.wheel_rotating_mass_kg)
+            estimate = self._physical(self._filters[self.primary_filter].state)
         self._emit_parameters(float(t[-1]), estimate, offset, offset_sigma)
         if not self.joint_grade and misoriented(self._orientation):
             # Its readings would only mislead grade and mass: carry on as a bus without one.
             self._start_filters(joint_grade=True)
 
-    def _update_filters(self, phi: np.ndarray, accel: np.ndarray, valid: np.ndarray) -> dict[str, np.ndarray]:
+    def _emit_live_grade(self, live: list[tuple[float, float, float]]) -> None:
+        """The accelerometer's grade at each wheel-speed sample as the grade filter has it then, less the
+        mounting offset it cannot tell from road (known from the mass filters as they are).
+
+        This is what a live user can have at that instant (t_sim: no later frame went into it). It lags
+        the road by the filter's time constant, SMOOTHING_LAG_S (t_ref), where the value read a second
+        later, which the mass filter uses, would lag it by the speed derivative's 1.5 s on top."""
+        if not live or not self._filters:
+            return
+        offset, offset_sigma = self._accelerometer_offset(
+            self._physical(self._filters[self.primary_filter].state)
+        )
+        for ti, gi, si in live:
+            grade = math.tan(math.asin(max(-0.95, min(0.95, math.sin(math.atan(gi)) - offset / G))))
+            sigma = math.hypot(si, offset_sigma / G)
+            self.emit(
+                Estimate(
+                    "grade", grade, ti, ti - SMOOTHING_LAG_S, (grade - 1.96 * sigma, grade + 1.96 * sigma)
+                )
+            )
+
+    def _update_filters(
+        self, phi: np.ndarray, accel: np.ndarray, valid: np.ndarray, levels: np.ndarray | None = None
+    ) -> dict[str, np.ndarray]:
         self.samples += len(accel)
         self.accepted += int(valid.sum())
-        return {kind: f.update(phi, accel, valid.astype(bool)) for kind, f in self._filters.items()}
+        joint = None if levels is None else (levels, self._inv_mass_bounds())
+        return {kind: f.update(phi, accel, valid.astype(bool), joint) for kind, f in self._filters.items()}
+
+    def _joint_levels(
+        self, t: np.ndarray, speed: np.ndarray, force: np.ndarray, valid: np.ndarray
+    ) -> np.ndarray:
+        """What each sample may teach the joint filter (estimators/joint_grade.py): the grade wherever the
+        wheel force is known, the road load where the sample is valid, the mass at a force step."""
+        rows = list(zip(t.tolist(), np.nan_to_num(force).tolist(), valid.astype(bool).tolist(), strict=True))
+        history = self._excitation_tail + rows
+        steps = excited(*zip(*history, strict=True), self.config.prior_mass_kg)[len(self._excitation_tail) :]
+        self._excitation_tail = history[-EXCITATION_LAG_SAMPLES:]
+        known = np.array(
+            [
+                math.isfinite(fi) and vi > MIN_SPEED_MPS and self._wheel_force_known(ti, vi)
+                for ti, vi, fi in zip(t.tolist(), speed.tolist(), force.tolist(), strict=True)
+            ],
+            bool,
+        )
+        levels = np.where(known, Level.GRADE, Level.NONE)
+        levels = np.where(valid.astype(bool), Level.ROAD_LOAD, levels)
+        return np.where(steps, Level.MASS, levels)
+
+    def _wheel_force_known(self, t: float, speed: float) -> bool:
+        """No brake, shift or open converter near t, and not in a gear so low that the engine's inertia
+        dominates: the wheel force computed from torque is the one on the road."""
+        return (
+            self._engine_inertia_share(t, speed) <= MAX_ENGINE_INERTIA_SHARE
+            and not self.state.braking.any_above(t - GUARD_S, t + GUARD_S, 0.5)
+            and not self.state.shifting.any_above(t - SETTLE_S, t + GUARD_S, 0.5)
+            and not self.state.unlocked.any_above(t - SETTLE_S, t + GUARD_S, 0.5)
+        )
+
+    def _inv_mass_bounds(self) -> tuple[float, float]:
+        """The joint filter's bounds on k/m, from the installation's plausible mass range."""
+        prior = self.config.prior_mass_kg
+        lightest, heaviest = self.config.mass_range_kg or (0.5 * prior, 2.0 * prior)
+        rotating = self.config.wheel_rotating_mass_kg
+        gain, _ = self._gain()
+        return inv_mass_bounds(lightest + rotating, heaviest + rotating, gain)
 
     def _joint_grade(self, w: np.ndarray, estimate: PhysicalEstimate) -> tuple[np.ndarray, np.ndarray]:
         """Grade and its deviation from the joint filter's g·sin α track.
@@ -359,6 +430,59 @@ class Pipeline:
             (estimate.c1_half_width / 1.96 / inertial) ** 2,
             self.config.tyre_crr,
             self.config.tyre_crr_sigma,
+        )
+
+    def _gain(self) -> tuple[float, float]:
+        """The tractive gain k and its relative sigma, for reading the filter's k/m as a mass: measured
+        by a calibration drive, else 1 ± what the installation leaves unknown. On a calibration drive k
+        is what is learned (1 is its prior)."""
+        calibration = self.config.calibration
+        if calibration is not None and self.config.calibration_mass_kg is None:
+            return calibration.tractive_gain, calibration.tractive_gain_sigma
+        if self.config.calibration_mass_kg is not None:
+            return 1.0, 0.0
+        return 1.0, self.config.tractive_gain_sigma
+
+    def _measured_gain(self, state: ParameterState) -> tuple[float, tuple[float, float]]:
+        """On a calibration drive: k = (known mass) · (k/m) identified, with its 95 % interval."""
+        assert self.config.calibration_mass_kg is not None
+        rotating = self.config.wheel_rotating_mass_kg
+        known = self.config.calibration_mass_kg + rotating
+        seen = physical(state, rotating)  # the mass at k = 1
+        low, high = seen.mass_ci95
+        return known / (seen.mass_kg + rotating), (known / (high + rotating), known / (low + rotating))
+
+    def _physical(self, state: ParameterState) -> PhysicalEstimate:
+        rotating = self.config.wheel_rotating_mass_kg
+        if self.config.calibration_mass_kg is not None:
+            return physical(state, rotating, self._measured_gain(state)[0])
+        gain, sigma = self._gain()
+        return physical(state, rotating, gain, sigma)
+
+    def calibration(self) -> Calibration | None:
+        """What this calibration drive has learned so far (None: not one, or nothing learned yet)."""
+        known = self.config.calibration_mass_kg
+        if known is None or not self._filters or self.accepted == 0:
+            return None
+        state = self._filters[self.primary_filter].state
+        gain, (low, high) = self._measured_gain(state)
+        estimate = self._physical(state)
+        offset = 0.0 if self.joint_grade else self._accelerometer_offset(estimate)[0]
+        c1 = estimate.c1_n + offset * (known + self.config.wheel_rotating_mass_kg)
+        weight = known * G
+        learned = (high - low) / (2 * 1.96) / gain
+        return Calibration(
+            tractive_gain=float(gain),
+            # k is as uncertain as the known mass too. Residuals 0.1 s apart are correlated, so the
+            # filter's interval is optimistic; and k moves from drive to drive with the accessories' duty
+            # and the tyres' temperature [U].
+            tractive_gain_sigma=max(
+                math.hypot(learned, self.config.calibration_mass_sigma_kg / known), MIN_GAIN_SIGMA
+            ),
+            crr=float(c1 / weight),
+            crr_sigma=max(float(estimate.c1_half_width / 1.96 / weight), MIN_CRR_SIGMA),
+            mass_kg=known,
+            valid_excitation_s=SPEED_PERIOD_S * self.accepted,
         )
 
     def _emit_parameters(
@@ -390,8 +514,14 @@ class Pipeline:
             )
         for kind, mass_filter in self._filters.items():
             if kind != primary:
-                other = physical(mass_filter.state, rotating)
+                other = self._physical(mass_filter.state)
                 self.emit(Estimate(f"mass_kg/{kind}", other.mass_kg, newest, t, other.mass_ci95))
+        if self.config.calibration_mass_kg is not None:
+            gain, gain_ci = self._measured_gain(self._filters[primary].state)
+        else:
+            gain, relative = self._gain()
+            gain_ci = (gain * (1 - 1.96 * relative), gain * (1 + 1.96 * relative))
+        self.emit(Estimate("tractive_gain", gain, newest, t, gain_ci))
         self.emit(Estimate("payload_changes", float(self._filters[primary].changes), newest, t))
         # How much driving the mass has been learned from, for judging it (valid samples are 0.1 s).
         self.emit(Estimate("valid_excitation_s", SPEED_PERIOD_S * self.accepted, newest, t))
@@ -404,8 +534,8 @@ class Pipeline:
         """
         if self.reference_torque_nm is None or speed < 0.5:
             return None
-        pct = self.torque_pct.mean(t - 0.05, t + 0.05)
-        rpm = self.engine_rpm.mean(t - 0.05, t + 0.05)
+        pct = self.state.torque_pct.mean(t - 0.05, t + 0.05)
+        rpm = self.state.engine_rpm.mean(t - 0.05, t + 0.05)
         if pct is None or rpm is None:
             return None
         friction = self.friction.at(rpm)
@@ -431,6 +561,7 @@ class Pipeline:
             friction_points=self.friction.points(),
             inclinometer=self._inclinometer,
             orientation=self._orientation,
+            calibration=self.calibration() or self.config.calibration,
         )
 
     def resume(self, learned: LearnedState) -> None:
@@ -440,17 +571,24 @@ class Pipeline:
         for kind, (state, drift, changes) in learned.filters.items():
             self._filters[kind] = PayloadAwareFilter(kind, state, drift, changes=changes)
         self.samples, self.accepted = learned.samples, learned.accepted
-        self.reference_torque_nm = learned.reference_torque_nm
-        self.engine_inertia_kgm2 = learned.engine_inertia_kgm2
+        self.resume_engine_constants(learned.reference_torque_nm, learned.engine_inertia_kgm2)
         for rpm, pct in learned.friction_points:
             self.friction.add(rpm, pct)
         self._inclinometer = learned.inclinometer
         self._orientation = learned.orientation
+        # One given on the command line is newer than the checkpoint's.
+        if (
+            learned.calibration is not None
+            and self.config.calibration_mass_kg is None
+            and self.config.calibration is None
+        ):
+            self.config = replace(self.config, calibration=learned.calibration)
+            self._use_calibrated_tyres()
         self._resumed = bool(self._filters)
 
     def _publish_learned(self, t: float) -> None:
         """The resumed mass and resistance, before the signal chain has produced its first sample."""
-        estimate = physical(self._filters[self.primary_filter].state, self.config.wheel_rotating_mass_kg)
+        estimate = self._physical(self._filters[self.primary_filter].state)
         offset, offset_sigma = (0.0, 0.0) if self.joint_grade else self._accelerometer_offset(estimate)
         self._emit_parameters(t, estimate, offset, offset_sigma)
 
@@ -460,7 +598,8 @@ class Pipeline:
             self._differentiate()
 
 
-# The signals the handlers below read, so the decoder unpacks nothing else.
+# The signals the pipeline reads, from the vehicle state or as its handlers' samples: what it asks the
+# state to hold (so the decoder unpacks nothing else).
 WANTED_GROUPS: dict[str, tuple[str, ...]] = {
     "EEC1": ("ActualEnginePctTorque", "ActualEnginePctTorqueFrac", "EngineSpeed"),
     "EEC3": ("NominalFrictionPctTorque",),
@@ -472,12 +611,7 @@ WANTED_GROUPS: dict[str, tuple[str, ...]] = {
     "SSI": ("PitchAngle", "PitchAngleFigureOfMerit"),
 }
 _HANDLERS: dict[str, Callable[[Pipeline, float, dict[str, float | None]], None]] = {
-    "EEC1": Pipeline._on_eec1,
     "EEC3": Pipeline._on_eec3,
-    "EC1": Pipeline._on_ec1,
-    "ETC1": Pipeline._on_etc1,
-    "EBC1": Pipeline._on_ebc1,
     "VDC2": Pipeline._on_vdc2,
     "CCVS1": Pipeline._on_ccvs1,
-    "SSI": Pipeline._on_ssi,
 }

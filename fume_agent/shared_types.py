@@ -36,6 +36,11 @@ class AgentConfig:
     # shut and only a long unfuelled descent cools the engine further, slowly, through the block; a
     # thermostat stuck open takes it well below at speed. The under-temperature edge.
     coolant_regulated_min_c: float = 82.0
+    # The engine-friction check idles at a standstill (below this wheel-based speed) with the brake
+    # pedal at least this far down (the transmission frees the engine): installation settings, which a
+    # real truck must calibrate (fume_agent/installations.py). The defaults are the emulated trucks'.
+    standstill_kph: float = 0.5
+    idle_brake_pct: float = 5.2
     # Lighter regularisation than TVR's RMS-optimal default: a derivative that rounds off the
     # peaks after each shift is correlated with the tractive force and biases the mass high
     # (+3 % at α = 0.01 on the transient cycle, +0.6 % at 0.001); the extra noise only averages out.
@@ -60,6 +65,33 @@ class AgentConfig:
     payload_stop_s: float = 20.0
     # False: estimate grade jointly with mass even where VDC2 is on the bus (for comparison).
     use_accelerometer: bool = True
+    # The lightest and heaviest the truck can plausibly be (the installation's curb mass to curb plus 1.5
+    # rated payloads): the joint grade filter's mass stays inside it. None: half to twice the prior.
+    mass_range_kg: tuple[float, float] | None = None
+    # The gain k of the tractive force F = k · F_computed, as one sigma relative to 1: what the engine's
+    # torque report, the driveline efficiency and the tyres' rolling radius leave unknown in the force the
+    # agent computes from spec sheets. From driving alone only k/m is identified, so k's uncertainty is
+    # part of the mass interval until a calibration drive (``calibration``) has measured k.
+    tractive_gain_sigma: float = 0.0
+    # The truck's total mass on this drive when it is known (a weigh ticket, or empty at curb mass): the
+    # drive is then a calibration drive, which learns k and the rolling resistance instead of the mass.
+    calibration_mass_kg: float | None = None
+    calibration_mass_sigma_kg: float = 0.0  # a weigh ticket's is small; a curb mass's is the spec sheet's
+    # k and the rolling resistance learned by an earlier calibration drive of this truck.
+    calibration: Calibration | None = None
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """What a drive at known mass learned: the tractive gain k (true wheel force over the computed one)
+    and the rolling resistance, each with one sigma, and what they were learned from."""
+
+    tractive_gain: float
+    tractive_gain_sigma: float
+    crr: float
+    crr_sigma: float
+    mass_kg: float  # the known mass of the calibration drive
+    valid_excitation_s: float  # driving that taught it
 
 
 @dataclass(frozen=True)
@@ -82,3 +114,4 @@ class LearnedState:
     friction_points: list[tuple[float, float]]
     inclinometer: InclinometerOffset
     orientation: OrientationCheck
+    calibration: Calibration | None = None  # in force: from an earlier drive, or learned on this one

@@ -29,6 +29,7 @@ PERIOD_SMOOTHING = 0.1
 GAP_PERIODS = 4.0
 MIN_PERIOD_S = 0.002
 MAX_GROUPS = 2048  # identifiers tracked; the rest are counted (a flood of made-up ones stays bounded)
+TRANSPORT_PF = (0xEB, 0xEC)  # TP.DT, TP.CM
 PERIOD_REFRESH_S = 1.0  # a source's fastest period is looked for again this often (periods drift slowly)
 
 Report = Callable[[str, float, float, dict[str, Any]], None]
@@ -68,7 +69,9 @@ class SourceWatch:
             source = self._sources[address] = _Source()
         key = frame.arbitration_id & 0x03FFFFFF
         group = source.groups.get(key)
-        if group is None:
+        if group is None and (key >> 16) & 0xFF in TRANSPORT_PF:
+            pass  # a BAM's packets come 50 ms apart for a second at most: no period to miss
+        elif group is None:
             if self.tracked >= MAX_GROUPS:
                 self.untracked += 1
             else:

@@ -1,6 +1,8 @@
 """The one exception type that user-facing commands turn into a one-line message and exit status 2."""
 
+import json
 from pathlib import Path
+from typing import Any
 
 
 class InputError(ValueError):
@@ -10,6 +12,15 @@ class InputError(ValueError):
         super().__init__(f"{where}: {problem}")
         self.where = where
         self.problem = problem
+
+
+def read_json(path: Path, what: str) -> Any:
+    """A user's JSON file, parsed, or an InputError naming it when it cannot be read or is not JSON."""
+    text = read_text(path, what)  # its InputError is a ValueError too: not to be caught below
+    try:
+        return json.loads(text)
+    except ValueError as err:
+        raise InputError(str(path), f"not JSON ({err})") from None
 
 
 def read_text(path: Path, what: str, encoding: str = "utf-8") -> str:

@@ -27,7 +27,7 @@ from typing import Any
 from fume_hil.atomic import AtomicTextFile
 from fume_hil.errors import InputError, read_text
 
-KINDS = ("truth", "estimate", "health", "advice")
+KINDS = ("truth", "estimate", "health", "advice", "security")
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 ENDPOINT = re.compile(r"[a-z][a-z0-9-]*/\S+")  # <protocol>/<address>, e.g. tcp/127.0.0.1:7447
 

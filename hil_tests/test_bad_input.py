@@ -171,7 +171,9 @@ def mapping(id: str, content, *expect: str) -> Case:
 
 
 def recording(id: str, name: str, content, *expect: str) -> Case:
-    return Case(f"recording-{id}", "fume-agent", ("replay", "{in}", *AGENT_OUTPUTS), content, expect, name)
+    # The truck named: these recordings carry nothing that identifies it (fume_agent/identify.py).
+    args = ("replay", "{in}", "--vehicle", "lmtv", *AGENT_OUTPUTS)
+    return Case(f"recording-{id}", "fume-agent", args, content, expect, name)
 
 
 def tvr_csv(id: str, content, *expect: str) -> Case:
@@ -366,7 +368,10 @@ CASES = [
     Case(
         "zenoh-connect",
         "fume-agent",
-        ("replay", "{in}", "--zenoh-connect", "localhost:7447", "--estimates", "{out}/e.jsonl"),
+        (
+            *("replay", "{in}", "--vehicle", "lmtv", "--zenoh-connect", "localhost:7447"),
+            *("--estimates", "{out}/e.jsonl"),
+        ),
         _blf,
         ("--zenoh-connect", "not a zenoh endpoint"),
         "run.blf",

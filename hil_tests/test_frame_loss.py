@@ -9,7 +9,7 @@ from fume_hil.errors import InputError
 from fume_hil.streams import read_jsonl
 from hil_tests.test_accuracy_floors import GRADE_FLOOR_PCT, MASS_FLOOR_PCT
 from tools.lose_frames import lose_frames
-from tools.processes import record_afap, replay_offline
+from tools.processes import prior_mass_args, record_afap, replay_offline
 from tools.scoring import by_name, grade_rms_pct, mass_error_at_excitation
 
 LOSS = 0.05
@@ -27,7 +27,8 @@ def test_estimates_meet_the_floors_with_5_percent_of_frames_lost(tmp_path):
     read, kept = lose_frames(log, lossy, LOSS, seed=1)
     assert abs((read - kept) / read - LOSS) < 0.005
     estimates_path = tmp_path / "estimates.jsonl"
-    replay_offline(lossy, "lmtv", "--estimates", str(estimates_path), timeout_s=600)
+    prior = prior_mass_args("lmtv", 2041, 0.2)  # 20 % off: the floor holds only if the mass was learned
+    replay_offline(lossy, "lmtv", "--estimates", str(estimates_path), *prior, timeout_s=600)
     truth, estimates = by_name(read_jsonl(truth_path)), by_name(read_jsonl(estimates_path))
     (mass_error_pct,) = mass_error_at_excitation(truth, estimates, (120,))
     grade_pct = grade_rms_pct(truth, estimates)

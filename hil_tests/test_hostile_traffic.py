@@ -1,6 +1,7 @@
-"""Hostile traffic on a real emulator's bus, through the real agent: spoofed groups, a node taking a
-claimed address, broken frames and transport abuse change no estimate, are counted and reported; a
-burst at full bus load on a live bus is read frame for frame."""
+"""Real recordings through the real agent: clean traffic of every bus profile (several senders of one
+group included) gives no security report, and each attack woven into the tractor's traffic is
+reported on the security stream with its time, address and NAME, with mass still estimated where the
+real engine keeps its address; a burst at full bus load on a live bus is read frame for frame."""
 
 from __future__ import annotations
 
@@ -13,55 +14,148 @@ import time
 from pathlib import Path
 
 import can
+import pytest
 
 from fume_agent.bus_input import recorded_frames
 from fume_hil.bus import open_bus
 from fume_hil.j1939 import frame_id
-from fume_hil.j1939.transport import CM_ABORT, CM_RTS, bam_frames
+from fume_hil.j1939.ids import NULL_ADDRESS, PGN_ADDRESS_CLAIMED, PGN_REQUEST
 from fume_hil.streams import read_jsonl
-from tools.processes import record_afap, running, stop, wait_for_output
+from tools.processes import BUS_PROFILE_VEHICLES, record_afap, running, stop, wait_for_output
 
+PROFILES = BUS_PROFILE_VEHICLES
 CCVS1_STOPPED = bytes([0xFF, 0x00, 0x00, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF])  # 0 km/h
-EEC1_IDLE = bytes([0xFF, 0x7D, 0x7D, 0x00, 0x00, 0xFF, 0xFF, 0xFF])  # 0 % torque, 0 rpm
-VDC2_STEEP = bytes([0xFF] * 7 + [0xFA])  # the largest longitudinal acceleration VDC2 carries
+CLAIM_ID = frame_id(PGN_ADDRESS_CLAIMED, 0x00, 6)
+TAKEOVER_T, INTERLEAVE_T, TSC1_T, REQUESTS_T = 40.0, 50.0, 70.0, 80.0
 
 
-def _hostile(t: float, rng: random.Random) -> list[can.Message]:
-    """A tenth of a second of an attacker and a broken node beside the trucks' ECUs."""
+def _message(t: float, arbitration_id: int, data: bytes, **flags: bool) -> can.Message:
+    flags.setdefault("is_extended_id", True)
+    return can.Message(timestamp=t, arbitration_id=arbitration_id, data=data, **flags)
 
-    def message(arbitration_id: int, data: bytes, dt: float = 0.0, **flags: bool) -> can.Message:
-        flags.setdefault("is_extended_id", True)
-        return can.Message(timestamp=t + dt, arbitration_id=arbitration_id, data=data, **flags)
 
-    frames = [
-        message(0x18FEF12A, CCVS1_STOPPED, 0.001),  # CCVS1 from a node that is not the engine
-        message(0x0CF0042B, EEC1_IDLE, 0.002),
-        message(0x18F0094C, VDC2_STEEP, 0.003),
-        message(0x0CF00400, EEC1_IDLE[:5], 0.004),  # the engine's EEC1 cut short
-        message(0x0CF00400 | 1 << 25, EEC1_IDLE, 0.005),  # reserved data page
-        message(0x123, bytes(8), 0.006, is_extended_id=False),
-        message(0x18FEF100, b"", 0.007, is_remote_frame=True),
-        message(0, b"", 0.008, is_error_frame=True),
-        message(frame_id(0xEB00, 0x30, 7), bytes([rng.randint(0, 9)]) + rng.randbytes(7), 0.009),
+def _write(path: Path, messages: list[can.Message]) -> None:
+    with can.BLFWriter(str(path)) as writer:
+        for message in messages:
+            writer.on_message_received(message)
+
+
+def _replay(log: Path, tmp_path: Path, vehicle: str) -> tuple[str, list, list]:
+    estimates, security = tmp_path / f"{log.stem}.estimates.jsonl", tmp_path / f"{log.stem}.security.jsonl"
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "fume_agent.cli",
+            "replay",
+            str(log),
+            "--vehicle",
+            vehicle,
+            "--estimates",
+            str(estimates),
+            "--security",
+            str(security),
+            "--no-zenoh",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr
+    return done.stderr, list(read_jsonl(estimates)), list(read_jsonl(security))
+
+
+def _figure(summary: str, name: str) -> int:
+    return int(re.search(rf"\b{name}[ =](\d+)", summary).group(1))
+
+
+@pytest.mark.parametrize("profile", sorted(PROFILES))
+def test_clean_traffic_of_every_bus_profile_is_not_suspicious(profile, tmp_path):
+    log = tmp_path / f"{profile}.blf"
+    record_afap(
+        log, "--vehicle", PROFILES[profile], "--bus-profile", profile, "--cycle", "hhddt_transient",
+        "--duration", "90", "--seed", "6", realism="typical",
+    )  # fmt: skip
+    summary, estimates, security = _replay(log, tmp_path, PROFILES[profile])
+    print(summary)
+    assert security == [] and _figure(summary, "suspicious") == 0
+    assert "security: nothing suspicious" in summary
+    assert any(e.name == "mass_kg" for e in estimates)
+
+
+@pytest.fixture(scope="module")
+def tractor(tmp_path_factory) -> tuple[list[can.Message], int]:
+    """120 s of the tractor's bus (typical realism), its frames and the engine's NAME."""
+    log = tmp_path_factory.mktemp("tractor") / "clean.blf"
+    cycle = ("--cycle", "vecto_regional", "--duration", "120")
+    record_afap(log, "--vehicle", "class8", *cycle, realism="typical")
+    frames = list(recorded_frames(log))
+    engine = next(f for f in frames if f.arbitration_id == 0x18EEFF00)
+    return frames, int.from_bytes(engine.data, "little")
+
+
+def test_each_attack_is_reported_with_its_address_and_name_and_mass_is_still_estimated(tractor, tmp_path):
+    frames, engine = tractor
+    start = frames[0].timestamp
+    rival = engine + 1  # a lower-priority NAME: the engine defends its address and keeps sending
+    extra = [
+        _message(start + 30.0, CLAIM_ID, rival.to_bytes(8, "little")),
+        _message(start + 30.001, CLAIM_ID, engine.to_bytes(8, "little")),
     ]
-    tick = round(t * 10)
-    if tick % 10 == 0:  # once a second: transport abuse and a second ECU-shaped claimant
-        announce = bam_frames(0xFEE3, bytes(40), 0x31)[0].data
-        frames += [
-            message(frame_id(0xEC00, 0x31, 7), announce, 0.011),  # a BAM never followed by data
-            message(frame_id(0xEC00, 0x32, 7), bytes([0x20, 0xFF, 0xFF, 0xFF, 0xFF, 0xE3, 0xFE, 0]), 0.012),
-            message(
-                frame_id(0xEC00, 0x33, 7, 0x00), bytes([CM_RTS, 0xF9, 6, 0xFF, 0xFF, 0xE3, 0xFE, 0]), 0.013
-            ),
-            message(frame_id(0xEC00, 0x34, 7), bytes([CM_ABORT, 3, 0xFF, 0xFF, 0xFF, 0xE3, 0xFE, 0]), 0.014),
-            message(frame_id(0xEE00, 0x90, 6), rng.randbytes(8), 0.015),  # claims a spare address, again
-        ]
-        # EC1 by BAM from an impostor: a reference torque twice the engine's would double every force.
-        frames += [
-            message(f.arbitration_id, f.data, 0.02 + f.delay_s)
-            for f in bam_frames(0xFEE3, bytes([0xFF] * 19 + [0x50, 0x11] + [0xFF] * 19), 0x2A)
-        ]
-    return frames
+    # A second CCVS1 stream at the engine's address, 7 ms after each of the engine's, for 10 s.
+    extra += [
+        _message(f.timestamp + 0.007, 0x18FEF100, CCVS1_STOPPED)
+        for f in frames
+        if f.arbitration_id & 0x03FFFFFF == 0x00FEF100 and 0 <= f.timestamp - start - INTERLEAVE_T < 10
+    ]
+    # TSC1 to the engine from 0x2A (no claim, no preferred function that commands engines), 2 s at 10 ms.
+    extra += [_message(start + TSC1_T + k * 0.01, frame_id(0, 0x2A, 3, 0x00), bytes(8)) for k in range(200)]
+    # 30 Requests in 0.3 s from a tool at 0xF9.
+    extra += [
+        _message(start + REQUESTS_T + k * 0.01, frame_id(PGN_REQUEST, 0xF9, 6), bytes([0xE3, 0xFE, 0]))
+        for k in range(30)
+    ]
+    hostile = tmp_path / "hostile.blf"
+    _write(hostile, sorted(frames + extra, key=lambda m: m.timestamp))
+    summary, estimates, security = _replay(hostile, tmp_path, "class8")
+    print(summary)
+    reports = {(s.name, s.extra["address"]): s for s in security}
+    assert len(security) == 4 and _figure(summary, "suspicious") == 4, [s.name for s in security]
+    contested = reports["address_contested", "0x00"]
+    assert contested.t_sim == pytest.approx(start + 30.0, abs=1e-3)
+    assert contested.extra["names"] == [f"0x{engine:016x}", f"0x{rival:016x}"]
+    interleaved = reports["interleaved_stream", "0x00"]
+    assert interleaved.extra["group"] == "CCVS1" and interleaved.extra["names"] == [f"0x{engine:016x}"]
+    assert start + INTERLEAVE_T < interleaved.t_sim <= start + INTERLEAVE_T + 15
+    tsc1 = reports["foreign_tsc1", "0x2a"]
+    assert tsc1.t_sim == pytest.approx(start + TSC1_T, abs=1e-3) and tsc1.extra["destination"] == "0x00"
+    assert start + REQUESTS_T < reports["request_burst", "0xf9"].t_sim < start + REQUESTS_T + 0.3
+    # The engine kept its address: mass is estimated to the end.
+    masses = [e for e in estimates if e.name == "mass_kg"]
+    assert masses and masses[-1].t_sim > start + 110
+
+
+def test_a_takeover_names_who_took_the_engines_address_and_what_was_lost(tractor, tmp_path):
+    frames, engine = tractor
+    start = frames[0].timestamp
+    at = start + TAKEOVER_T
+    # As the emulator's engine does (fume_hil.j1939.claim): a claim with a lower NAME wins, the engine
+    # answers with Cannot Claim from the null address and sends nothing more.
+    kept = [f for f in frames if f.timestamp < at or f.arbitration_id & 0xFF != 0x00]
+    attack = [
+        _message(at, CLAIM_ID, bytes(8)),
+        _message(at + 0.001, frame_id(PGN_ADDRESS_CLAIMED, NULL_ADDRESS, 6), engine.to_bytes(8, "little")),
+    ]
+    hostile = tmp_path / "takeover.blf"
+    _write(hostile, sorted(kept + attack, key=lambda m: m.timestamp))
+    summary, _, security = _replay(hostile, tmp_path, "class8")
+    print(summary)
+    assert [s.name for s in security] == ["address_contested", "address_takeover"]
+    takeover = security[1]
+    assert takeover.extra["address"] == "0x00" and takeover.t_sim == pytest.approx(at + 0.001, abs=1e-3)
+    assert takeover.extra["taken_by"] == f"0x{0:016x}" and takeover.extra["gave_up"] == f"0x{engine:016x}"
+    assert {"EEC1", "EEC2", "EEC3", "CCVS1", "LFE1"} <= set(takeover.extra["lost_groups"])
+    assert "address_takeover" in summary
 
 
 GARBAGE_DATAGRAMS = 5
@@ -76,91 +170,23 @@ def _send_garbage(spec: str, count: int) -> None:
             sock.sendto(b"\xc1 not a packed frame " + bytes([k]), (group, int(port)))
 
 
-def _write(path: Path, messages: list[can.Message]) -> None:
-    with can.BLFWriter(str(path)) as writer:
-        for message in messages:
-            writer.on_message_received(message)
-
-
-def _interleave(recorded: Path, clean: Path, hostile: Path) -> int:
-    """The recording rewritten as it is (so both logs share the writer's timestamp rounding), and with
-    hostile traffic among its frames; returns how many frames were added."""
-    rng = random.Random(8)
-    frames = list(recorded_frames(recorded))
-    # The attacker joins a running bus: by 6 s every ECU has sent each group at least once (EC1 is the
-    # slowest, every 5 s), and the decoder knows each group's sender from then on.
-    start, end = frames[0].timestamp + 6.0, frames[-1].timestamp
-    extra = [m for k in range(int((end - start) * 10)) for m in _hostile(start + k / 10, rng)]
-    _write(clean, frames)
-    _write(hostile, sorted(frames + extra, key=lambda m: m.timestamp))  # stable: real frames first on ties
-    return len(extra)
-
-
-def _replay(log: Path, estimates: Path, *extra: str) -> str:
-    done = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "fume_agent.cli",
-            "replay",
-            str(log),
-            "--estimates",
-            str(estimates),
-            "--no-zenoh",
-            *extra,
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert done.returncode == 0, done.stderr
-    return done.stderr
-
-
-def _figure(summary: str, name: str) -> int:
-    return int(re.search(rf"\b{name}[ =](\d+)", summary).group(1))
-
-
-def test_spoofs_and_broken_frames_change_no_estimate_and_are_reported(tmp_path):
-    recorded, clean, hostile = tmp_path / "run.blf", tmp_path / "clean.blf", tmp_path / "hostile.blf"
-    record_afap(recorded, "--cycle", "hhddt_transient", "--duration", "120", "--seed", "3")
-    injected = _interleave(recorded, clean, hostile)
-    clean_summary = _replay(clean, tmp_path / "clean.jsonl")
-    summary = _replay(hostile, tmp_path / "hostile.jsonl", "--health", str(tmp_path / "health.jsonl"))
-    print(summary)
-
-    def stream(path: Path) -> list[tuple]:
-        return [(s.name, s.value, s.t_sim, s.seq, s.extra.get("ci95")) for s in read_jsonl(path)]
-
-    expected = stream(tmp_path / "clean.jsonl")
-    assert any(name == "mass_kg" for name, *_ in expected)
-    assert stream(tmp_path / "hostile.jsonl") == expected  # not one estimate moved
-    assert _figure(summary, "frames") == _figure(clean_summary, "frames") + injected
-    assert _figure(summary, "decoded") == _figure(clean_summary, "decoded")
-    for counter in ("spoofed_CCVS1_from_0x2a", "spoofed_EEC1_from_0x2b", "spoofed_VDC2_from_0x4c"):
-        assert _figure(summary, counter) >= 1100, counter  # ten a second for 114 s
-    for counter in ("spoofed_EC1_from_0x2a", "contested_0x90", "reserved_edp_bit", "error_frames"):
-        assert _figure(summary, counter) >= 1, counter
-    assert _figure(summary, "suspicious") > 3 * 1100 and _figure(summary, "malformed") > 4 * 1100
-    # Flagged as it happens, too: a health sample per second per reason, counting the frames refused.
-    flags = [s for s in read_jsonl(tmp_path / "health.jsonl") if s.name == "suspicious_traffic"]
-    ccvs1 = [s for s in flags if s.extra["reason"] == "spoofed_CCVS1_from_0x2a"]
-    assert len(ccvs1) >= 110 and ccvs1[-1].value <= _figure(summary, "spoofed_CCVS1_from_0x2a")
-    assert [s.value for s in ccvs1] == sorted(s.value for s in ccvs1) and ccvs1[0].t_sim >= 6.0
-    assert {s.extra["reason"] for s in flags} >= {"spoofed_EC1_from_0x2a", "contested_0x90"}
-
-
 def test_a_burst_at_full_bus_load_reaches_the_live_agent_frame_for_frame(bench, tmp_path):
     # 250 kbit/s carries about 1,900 extended 8-byte frames a second; two seconds of them, a quarter
-    # broken or spoofed, in bursts of 190 every 0.1 s.
+    # broken, in bursts of 190 every 0.1 s.
     rng = random.Random(5)
     burst = []
     for k in range(3800):
-        good = can.Message(
-            arbitration_id=0x18FEF100, data=bytes([0xFF, 0, k % 200, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF])
+        good = _message(0.0, 0x18FEF100, bytes([0xFF, 0, k % 200, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF]))
+        broken = rng.choice(
+            [
+                _message(0.0, 0x0CF00400 | 1 << 25, bytes(8)),  # reserved data page
+                _message(0.0, 0x123, bytes(8), is_extended_id=False),
+                _message(0.0, 0x18FEF100, b"", is_remote_frame=True),
+                _message(0.0, frame_id(0xEB00, 0x30, 7), rng.randbytes(8)),  # transport data, no session
+            ]
         )
-        burst.append(_hostile(k / 1900, rng)[k % 9] if k % 4 == 3 else good)
-    args = ["run", "--bus", bench.bus, "--no-zenoh"]
+        burst.append(broken if k % 4 == 3 else good)
+    args = ["run", "--bus", bench.bus, "--vehicle", "lmtv", "--no-zenoh"]
     with running("fume_agent.cli", args, log=tmp_path / "agent.log") as agent:
         wait_for_output(tmp_path / "agent.log", "listening on")
         bus = open_bus(bench.bus)
@@ -179,9 +205,6 @@ def test_a_burst_at_full_bus_load_reaches_the_live_agent_frame_for_frame(bench, 
     print(summary)
     assert _figure(summary, "frames") == len(burst)
     assert f"bus: {GARBAGE_DATAGRAMS} messages were no CAN frame (skipped)" in summary
-    # The engine was heard first sending CCVS1 and EEC1 (a cut-short one), so those from 0x2A and 0x2B
-    # are spoofs; VDC2 was first heard from the hostile 0x4C, which then owns it (first sender wins).
-    ids = [m.arbitration_id for m in burst if not m.is_remote_frame and m.dlc == 8 and m.is_extended_id]
-    assert _figure(summary, "decoded") == ids.count(0x18FEF100) + ids.count(0x18F0094C)
-    assert _figure(summary, "spoofed_CCVS1_from_0x2a") == ids.count(0x18FEF12A)
-    assert _figure(summary, "spoofed_EEC1_from_0x2b") == ids.count(0x0CF0042B)
+    good = sum(1 for m in burst if m.arbitration_id == 0x18FEF100 and not m.is_remote_frame)
+    assert _figure(summary, "decoded") == good
+    assert _figure(summary, "malformed") == len(burst) - good

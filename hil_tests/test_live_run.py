@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 
 from fume_hil.streams import Sample
-from tools.processes import AGENT_DRAIN_S, AGENT_READY_S, running, wait_for
+from tools.processes import AGENT_DRAIN_S, AGENT_READY_S, prior_mass_args, running, wait_for
 from tools.rrd import entity_rows
 from tools.scoring import score
 
@@ -27,7 +27,8 @@ def assert_live_estimates_meet_floors(
 
 
 def test_live_run_meets_accuracy_floors(bench, hub, tmp_path):
-    agent_run = bench.agent_args(save_to=tmp_path)
+    # The prior 20 % off the truth: the floors below hold only if the agent learned the mass.
+    agent_run = bench.agent_args(*prior_mass_args(bench.vehicle_id, 1500), save_to=tmp_path)
     emulator_run = bench.emulator_args(
         CYCLE_S, "--payload-kg", "1500", "--seed", "7", cycle="vecto_regional", save_to=tmp_path
     )

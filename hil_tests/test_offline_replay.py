@@ -7,8 +7,10 @@ import sys
 
 from fume_hil.streams import read_jsonl
 from tools.ideal_world import IDEAL, agent_installation_args
-from tools.processes import record_afap
+from tools.processes import prior_mass_args, record_afap
 from tools.scoring import by_name, score
+
+PAYLOAD_KG = 1500
 
 
 def _run(module: str, *args: str) -> subprocess.CompletedProcess:
@@ -30,7 +32,7 @@ def _record(tmp_path, name: str, seed: int = 7):
         "hhddt_transient",
         *route,
         "--payload-kg",
-        "1500",
+        str(PAYLOAD_KG),
         "--seed",
         str(seed),
         "--truth",
@@ -42,7 +44,8 @@ def _record(tmp_path, name: str, seed: int = 7):
 def _replay(log, estimates):
     # Recorded in the ideal world: the agent knows the truck as the floors were set (tools/ideal_world.py).
     outputs = ("--estimates", str(estimates), "--no-zenoh")
-    return _run("fume_agent.cli", "replay", str(log), *agent_installation_args("lmtv", IDEAL), *outputs)
+    installation = (*agent_installation_args("lmtv", IDEAL), *prior_mass_args("lmtv", PAYLOAD_KG, -0.2))
+    return _run("fume_agent.cli", "replay", str(log), *installation, *outputs)
 
 
 def test_offline_replay_meets_floors_and_is_deterministic(tmp_path):

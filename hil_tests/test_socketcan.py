@@ -28,6 +28,7 @@ from fume_hil.streams import read_jsonl
 from hil_tests.test_live_run import assert_live_estimates_meet_floors
 from tools import socketcan_bench, vcan_vm
 from tools.ideal_world import IDEAL, agent_installation_args
+from tools.processes import prior_mass_args
 from tools.scoring import by_name, score
 
 pytestmark = pytest.mark.socketcan
@@ -185,6 +186,7 @@ def test_candump_log_decodes_through_the_agent(vcan_run: VcanRun, tmp_path: Path
     log = vcan_run.out / "candump.log"
     agent = [sys.executable, "-m", "fume_agent.cli", "replay", str(log), "--estimates", str(replayed)]
     agent += agent_installation_args("lmtv", IDEAL, vcan_run.out)  # as the live agent had it
+    agent += prior_mass_args("lmtv", socketcan_bench.Workload(CYCLE_S).payload_kg)
     done = subprocess.run([*agent, "--no-zenoh"], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     print(done.stderr)

@@ -203,7 +203,7 @@ def run(args: argparse.Namespace) -> int:
     wall_clock = first is not None and first.timestamp > EPOCH_THRESHOLD_S
     truth_samples = read_jsonl(truth) if truth is not None else []
     database = load_database()
-    decoder = J1939Decoder(database, guard_sources=False)  # every group, every signal, every sender
+    decoder = J1939Decoder(database)  # every group, every signal, every sender
     groups = sorted(message.name for message in database.messages)
     rerun = RerunLog.from_args(
         args, "fume_dashboard", recording_id=f"dashboard-{log.stem}", blueprint=dashboard_blueprint(groups)

@@ -148,6 +148,17 @@ def running(module: str, args: Sequence[str], log: Path | None = None) -> Iterat
         stop(process)
 
 
+# Each shipped bus profile (bus_profiles/*.toml) with the vehicle it is the network of.
+BUS_PROFILE_VEHICLES = {
+    "lmtv": "lmtv",
+    "lmtv_legacy": "lmtv",
+    "mrap": "mrap",
+    "mrap_stress": "mrap",
+    "class8": "class8",
+    "class8_tractor": "class8",
+}
+
+
 def record_afap(
     log: Path, *args: str, timeout_s: float = 900.0, realism: str = IDEAL
 ) -> subprocess.CompletedProcess:
@@ -204,6 +215,19 @@ def wait_for_output(log: Path, text: str, timeout_s: float = 120.0) -> None:
         if time.monotonic() > deadline:
             raise TimeoutError(f"{log}: no {text!r} within {timeout_s:.0f} s")
         time.sleep(0.1)
+
+
+PRIOR_OFF = 0.20  # issue 20: every floor starts the agent's prior mass at least 15 % off the truth
+
+
+def prior_mass_args(vehicle: str, payload_kg: float, off: float = PRIOR_OFF) -> list[str]:
+    """``--prior-mass-kg`` ``off`` (a share, either sign) from the true mass of ``vehicle`` carrying
+    ``payload_kg``, so that a floor the estimate meets proves it learned (its vehicle profile's curb mass:
+    realism varies the truck's losses and sensors, not its weight)."""
+    from emulator.vehicles import load_vehicle
+
+    true_kg = load_vehicle(vehicle).curb_mass_kg + payload_kg
+    return ["--prior-mass-kg", f"{true_kg * (1 + off):.0f}"]
 
 
 def replay_offline(

@@ -136,12 +136,51 @@ def mass_error_at_excitation(
     return errors
 
 
-def grade_rms_pct(truth: dict[str, list[Sample]], estimates: dict[str, list[Sample]]) -> float:
-    """RMS grade error (percent grade) after GRADE_WARMUP_S, replayed streams."""
-    grade_t, grade = _values(estimates["grade"])
+def grade_rms_pct(
+    truth: dict[str, list[Sample]], estimates: dict[str, list[Sample]], at: str = "t_ref"
+) -> float:
+    """RMS grade error (percent grade) after GRADE_WARMUP_S, replayed streams, each estimate against the
+    truth at the time it refers to (``at="t_ref"``) or at the time it was published (``"t_sim"``: what a
+    live user of the estimate gets, the filter's lag included)."""
+    ref_t, grade = _values(estimates["grade"])
+    grade_t = ref_t if at == "t_ref" else np.array([s.t_sim for s in estimates["grade"]])
     truth_t, true = _truth_series(truth["grade"], live=False)
-    inside = grade_t >= grade_t[0] + GRADE_WARMUP_S
+    inside = ref_t >= ref_t[0] + GRADE_WARMUP_S
     return 100 * float(np.sqrt(np.mean((grade[inside] - np.interp(grade_t[inside], truth_t, true)) ** 2)))
+
+
+def publish_lag_s(estimates: dict[str, list[Sample]], name: str = "grade") -> float:
+    """Median time from the instant an estimate refers to (``t_ref``) to its publication (``t_sim``)."""
+    ref_t, _ = _values(estimates[name])
+    return float(np.median(np.array([s.t_sim for s in estimates[name]]) - ref_t))
+
+
+def interval_at_excitation(
+    truth: dict[str, list[Sample]],
+    estimates: dict[str, list[Sample]],
+    mark_s: float | None = None,
+    name: str = "mass_kg",
+) -> tuple[bool, float]:
+    """Whether the published 95 % interval of ``name`` covers the true mass, and its half-width in % of
+    the truth, when valid excitation first reaches ``mark_s`` (None: the last estimate). Replayed streams;
+    (False, NaN) when the mark is never reached or the estimate carries no interval."""
+    samples = estimates[name]
+    index = len(samples) - 1
+    if mark_s is not None:
+        excitation_t, excitation = _values(estimates["valid_excitation_s"])
+        reached = np.flatnonzero(excitation - excitation[0] >= mark_s)
+        if reached.size == 0:
+            return False, math.nan
+        mass_t, _ = _values(samples)
+        index = min(int(np.searchsorted(mass_t, excitation_t[reached[0]])), index)
+    sample = samples[index]
+    ci95 = sample.extra.get("ci95")
+    if ci95 is None:
+        return False, math.nan
+    truth_t, truth_mass = _truth_series(truth["mass_kg"], live=False)
+    true = float(np.interp(float(sample.extra.get("t_ref", sample.t_sim)), truth_t, truth_mass))
+    low, high = float(ci95[0]), float(ci95[1])
+    return low <= true <= high, 100 * (high - low) / 2 / true
 
 
 @dataclass(frozen=True)

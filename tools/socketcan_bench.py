@@ -27,6 +27,7 @@ from pathlib import Path
 
 from tools import vcan_vm
 from tools.ideal_world import IDEAL, agent_installation_args
+from tools.processes import prior_mass_args
 
 PEER_SCRIPT = Path(__file__).with_name("j1939_peer.py")
 WAIT_TIMEOUT_S = 300  # for each program to get ready: the agent's imports take about a minute under emulation
@@ -169,6 +170,7 @@ def script(out: Path, workload: Workload) -> str:
     emulator += _write_inputs(out, workload)
     agent = ["run", "--vehicle", workload.vehicle, "--bus", f"socketcan:{interface}", "--no-zenoh"]
     agent += agent_installation_args(workload.vehicle, IDEAL, out)
+    agent += prior_mass_args(workload.vehicle, workload.payload_kg)  # 20 % off: the floors prove learning
     agent += ["--estimates", f"{out}/estimates.jsonl"]
     path = os.environ.get("PYTHONPATH")
     python_path = f"export PYTHONPATH={shlex.quote(path)}" if path else ""

@@ -34,6 +34,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--bus-profile", help="bus profile name or .toml path (default: the vehicle's)")
     parser.add_argument("--plant", default="builtin", help="plant: builtin, or fmu:PATH (default builtin)")
     parser.add_argument("--seed", type=int, default=7)
+    parser.add_argument(
+        "--unit",
+        type=int,
+        help="which truck of the vehicle profile realism draws (default: --seed); the run's weather and "
+        "noise still come from --seed, so one unit can be driven on several runs",
+    )
     parser.add_argument("--duration", type=float, help="stop after this many simulated seconds")
     parser.add_argument("--scenario", help="fault scenario: a shipped scenario's name or a .toml path")
     parser.add_argument(
@@ -174,7 +180,14 @@ def run(args: argparse.Namespace) -> int:
         scenario = load_scenario(args.scenario)
         scenario.check(vehicle.payload_max_kg, bus_profile)
     settings = RunSettings(
-        vehicle, bus_profile, cycle, args.payload_kg, args.seed, duration_s=args.duration, scenario=scenario
+        vehicle,
+        bus_profile,
+        cycle,
+        args.payload_kg,
+        args.seed,
+        duration_s=args.duration,
+        scenario=scenario,
+        unit=args.unit,
     )
     vehicle_id = args.vehicle_id or vehicle.id
 
@@ -279,6 +292,7 @@ def _serve_run_info(session: Any, vehicle_id: str, args: argparse.Namespace, set
             "route": args.route,
             "seed": args.seed,
             "realism": args.realism,
+            "unit": args.seed if args.unit is None else args.unit,
             "payload_kg": args.payload_kg,
             "bus_profile": args.bus_profile or settings.vehicle.bus_profile,
             "bitrate": settings.bus_profile.bitrate,

@@ -105,6 +105,9 @@ class Effect:
     typical: Spread
     harsh: Spread
     source: str
+    # Weather and use of this run rather than a property of the truck: drawn from the run's seed, so one
+    # unit (``--unit``) driven on several runs keeps its losses and meets other winds.
+    per_run: bool = False
 
 
 # Drawn in this order (a new row goes at the end, so that the earlier draws of a seed stay put).
@@ -240,6 +243,7 @@ TABLE: tuple[Effect, ...] = (
         Normal(0.0, 5.0, -12.0, 12.0),
         "mean surface wind over the US ~3-5 m/s at 10 m, less at 2-3 m; a random direction's along-road "
         "component has RMS speed/√2 [U]",
+        per_run=True,
     ),
     Effect(
         "gust_sigma_mps",
@@ -290,6 +294,7 @@ TABLE: tuple[Effect, ...] = (
         Chance(0.5, 3.0),
         Chance(1.0, 5.0),
         "truck A/C compressors take 3-6 kW engaged; in use on about half the runs of a year [U]",
+        per_run=True,
     ),
     Effect(
         "accel_bias_mps2",
@@ -328,6 +333,12 @@ def rated_power_kw(params: dict[str, float]) -> float:
     return max(params[f"wot_nm_{k}"] * params[f"wot_rpm_{k}"] for k in range(1, 7)) * math.pi / 30 / 1000
 
 
+def _draw_table(level: str, seed: int) -> dict[str, float]:
+    """Every effect drawn in TABLE order from one seed's stream."""
+    rng = np.random.default_rng((seed, UNIT_STREAM))
+    return {effect.name: getattr(effect, level).draw(rng) for effect in TABLE}
+
+
 @dataclass(frozen=True)
 class Realism:
     """One truck's drawn values (``ideal``: none), and what they make of the vehicle profile."""
@@ -340,12 +351,17 @@ class Realism:
     load_share: float  # payload / maximum payload, for the loaded radius
 
     @classmethod
-    def draw(cls, level: str, vehicle: VehicleProfile, payload_kg: float, seed: int) -> Realism:
+    def draw(
+        cls, level: str, vehicle: VehicleProfile, payload_kg: float, seed: int, unit: int | None = None
+    ) -> Realism:
+        """``unit``: which truck of the profile (default: the run's ``seed``); the per-run effects and the
+        world's weather come from ``seed``."""
         check_level(level)
         values: dict[str, float] = {}
         if level != IDEAL:
-            rng = np.random.default_rng((seed, UNIT_STREAM))
-            values = {effect.name: getattr(effect, level).draw(rng) for effect in TABLE}
+            truck = _draw_table(level, seed if unit is None else unit)
+            run = truck if unit is None or unit == seed else _draw_table(level, seed)
+            values = {effect.name: (run if effect.per_run else truck)[effect.name] for effect in TABLE}
         return cls._unit(level, seed, values, vehicle, payload_kg)
 
     @classmethod

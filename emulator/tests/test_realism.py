@@ -300,3 +300,20 @@ def test_gravel_reaches_the_plant(tmp_path, run_settings):
     crr = np.array([s.value for s in truth["realism/crr_effective"]])
     assert surface.max() > 1.25
     assert crr[surface > 1.25].mean() > 1.2 * crr[surface == 1.0].mean()
+
+
+def test_one_unit_driven_on_two_runs_keeps_its_losses_and_meets_other_weather():
+    vehicle = load_vehicle("class8")
+    first = Realism.draw("typical", vehicle, 8000.0, seed=3, unit=11)
+    second = Realism.draw("typical", vehicle, 8000.0, seed=4, unit=11)
+    per_run = {effect.name for effect in TABLE if effect.per_run}
+    assert per_run == {"wind_mean_mps", "ac_compressor_kw"}
+    for name, value in first.values.items():
+        if name not in per_run:
+            assert second[name] == value, name
+    assert first["wind_mean_mps"] != second["wind_mean_mps"]
+    # Without a unit the run's seed is the unit, as it always was.
+    assert (
+        Realism.draw("typical", vehicle, 8000.0, seed=11).values["torque_gain_error"]
+        == first["torque_gain_error"]
+    )

@@ -12,22 +12,31 @@ from pathlib import Path
 
 import can
 
+from fume_agent import calibration as calibration_file
 from fume_agent import checkpoint
 from fume_agent.chain import AgentChain
 from fume_agent.checkpoint import CheckpointWriter
-from fume_agent.installations import load_installation
-from fume_agent.outputs import AdviceSink, EstimateSink, HealthSink
+from fume_agent.identify import STATUS_VALUE, Check, IdentityListener, check, choose
+from fume_agent.installations import Installation, load_installation, shipped
+from fume_agent.outputs import AdviceSink, EstimateSink, HealthSink, SecuritySink
 from fume_agent.sources import SourceWatch
+from fume_hil.errors import InputError
 from fume_hil.streams import StreamPublisher, add_zenoh_arguments, open_session_from_args
 from fume_hil.viz import RerunLog, add_rerun_arguments
-
-SUSPICIOUS_FLAG_PERIOD_S = 1.0
 
 
 def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--vehicle",
-        help="installation: lmtv, mrap or class8 (default: the --installation file's vehicle, else lmtv)",
+        help="installation: lmtv, mrap or class8 (default: the --installation file's vehicle, else the "
+        "shipped one the bus identifies)",
+    )
+    parser.add_argument(
+        "--identity-mismatch",
+        choices=("refuse", "warn"),
+        default="refuse",
+        help="when the bus's engine or VIN does not fit the installation: stop (exit 2, default), or run "
+        "on with a health/vehicle_identity sample and a line in the summary",
     )
     parser.add_argument(
         "--installation",
@@ -57,9 +66,63 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="resume from what FILE says was learned (if it exists) and keep it up to date, once a second",
     )
+    calibrate = parser.add_mutually_exclusive_group()
+    calibrate.add_argument(
+        "--calibration-mass-kg",
+        type=float,
+        metavar="KG",
+        help="this drive is at a known total mass (a weigh ticket): learn the tractive gain and the rolling "
+        "resistance instead of the mass",
+    )
+    calibrate.add_argument(
+        "--calibrate-empty",
+        action="store_true",
+        help="the same, with the truck empty at the installation's curb mass",
+    )
+    calibrate.add_argument(
+        "--calibration",
+        type=Path,
+        metavar="FILE",
+        help="use the tractive gain and rolling resistance an earlier calibration drive wrote to FILE",
+    )
+    parser.add_argument(
+        "--calibration-out",
+        type=Path,
+        metavar="FILE",
+        help="write what this calibration drive learned to FILE at the end",
+    )
+    parser.add_argument(
+        "--security",
+        type=Path,
+        metavar="FILE",
+        help="write security reports (contested addresses, takeovers, interleaved streams, foreign TSC1, "
+        "Request bursts) to a JSON Lines file",
+    )
     parser.add_argument("--quiet", action="store_true")
     add_zenoh_arguments(parser)
     add_rerun_arguments(parser)
+
+
+def identify_vehicle(
+    args: argparse.Namespace, frames: Iterable[can.Message | None], live: bool = False
+) -> tuple[Iterable[can.Message | None], Check]:
+    """Listen to the start of ``frames`` (time-bounded, see fume_agent.identify) for what identifies the
+    truck; with neither --vehicle nor --installation pick the shipped installation it matches (setting
+    ``args.vehicle``). A mismatch with the installation given is an InputError unless
+    ``--identity-mismatch warn``. Returns every frame (those read first included) and the check."""
+    given = args.installation or args.vehicle
+    candidates = [load_installation(given)] if given else [load_installation(v) for v in shipped()]
+    listener = IdentityListener()
+    frames = listener.listen(frames, candidates, live=live)
+    fitted = candidates[0] if given else choose(listener.identity, candidates)
+    if not given:
+        args.vehicle = fitted.vehicle
+    result = check(listener.identity, fitted)
+    if result.status == "mismatch" and args.identity_mismatch == "refuse":
+        where = str(args.installation) if args.installation else f"--vehicle {fitted.vehicle}"
+        reasons = "; ".join(result.reasons)
+        raise InputError(where, f"not this truck: {reasons} (--identity-mismatch warn runs on)")
+    return frames, result
 
 
 class AgentRun:
@@ -67,10 +130,19 @@ class AgentRun:
     in one place. The monitor sees every decoded group, every DM1 and every estimate."""
 
     def __init__(
-        self, args: argparse.Namespace, run_name: str, live: bool = False, rerun: RerunLog | None = None
+        self,
+        args: argparse.Namespace,
+        run_name: str,
+        live: bool = False,
+        rerun: RerunLog | None = None,
+        identity: Check | None = None,
     ) -> None:
-        """``rerun``: log into this recording (its owner closes it) instead of one from the Rerun options."""
-        fitted = load_installation(args.installation or args.vehicle or "lmtv")
+        """``rerun``: log into this recording (its owner closes it) instead of one from the Rerun options.
+        ``identity``: how the bus fitted the installation (identify_vehicle), for the outputs and summary;
+        without it the installation must be named (--vehicle or --installation)."""
+        if not (args.installation or args.vehicle):
+            raise InputError("--vehicle", "no installation: give --vehicle or --installation")
+        fitted = load_installation(args.installation or args.vehicle)
         if args.vehicle is None:
             args.vehicle = fitted.vehicle
         config = fitted.agent_config()
@@ -81,6 +153,7 @@ class AgentRun:
             "use_accelerometer": False if args.no_accelerometer else None,
         }
         config = replace(config, **{key: value for key, value in overrides.items() if value is not None})
+        config = replace(config, **self._calibration_settings(args, fitted))
         if live:  # latency over throughput (see AgentConfig)
             config = replace(config, speed_batch=1, tvr_method="newton")
         if args.vehicle_id is None:
@@ -102,14 +175,18 @@ class AgentRun:
         self.health_sink = HealthSink(
             StreamPublisher(args.vehicle_id, "health", self.session, args.health), self.sink.rerun
         )
-        self.chain = AgentChain(config, self.sink, self.advice, self.health_sink)
+        self.security_sink = SecuritySink(
+            StreamPublisher(args.vehicle_id, "security", self.session, args.security),
+            self.sink.rerun,
+            quiet=args.quiet,
+        )
+        self.chain = AgentChain(config, self.sink, self.advice, self.health_sink, self.security_sink)
         self.decoder, self.pipeline = self.chain.decoder, self.chain.pipeline
         self.economy, self.health = self.chain.economy, self.chain.health
-        self.decoder.on_suspicious = self._flag_suspicious
-        self._flagged_at: dict[str, float] = {}
         self.sources = SourceWatch(self._source_changed)
         self.quiet = args.quiet
         self.vehicle = args.vehicle
+        self.calibration_out: Path | None = args.calibration_out
         self.checkpoints: CheckpointWriter | None = None
         self._checkpoint_t = self._checkpoint_wall = -math.inf
         if resumed is not None:
@@ -120,17 +197,27 @@ class AgentRun:
                 print(f"resumed from {args.checkpoint}", file=sys.stderr)
         if args.checkpoint is not None:
             self.checkpoints = CheckpointWriter(args.checkpoint)
+        self.identity = identity
+        self._identity_pending = identity is not None
 
-    def _flag_suspicious(self, reason: str, t: float) -> None:
-        """Spoofed groups and contested addresses as health samples ``suspicious_traffic`` (the value:
-        frames refused for that reason so far, named in ``reason``), at most one a second per reason."""
-        last = self._flagged_at.get(reason)
-        if last is not None and t - last < SUSPICIOUS_FLAG_PERIOD_S:
-            return
-        self._flagged_at[reason] = t
-        self.health_sink(
-            "suspicious_traffic", float(self.decoder.count(reason)), t, {"reason": reason, "t_ref": t}
-        )
+    @staticmethod
+    def _calibration_settings(args: argparse.Namespace, fitted: Installation) -> dict[str, object]:
+        """A drive at known mass, or the calibration of an earlier one (read before any output opens)."""
+        known = fitted.curb_mass_kg.value if args.calibrate_empty else args.calibration_mass_kg
+        if known is not None and not 500.0 <= known <= 100_000.0:
+            raise InputError("--calibration-mass-kg", f"{known:g} kg is not a truck's mass")
+        if args.calibration_out is not None and known is None:
+            raise InputError(
+                "--calibration-out",
+                "needs a drive at known mass (--calibration-mass-kg or --calibrate-empty)",
+            )
+        settings: dict[str, object] = {
+            "calibration_mass_kg": known,
+            "calibration_mass_sigma_kg": fitted.curb_mass_kg.one_sigma() if args.calibrate_empty else 0.0,
+        }
+        if args.calibration is not None:
+            settings["calibration"] = calibration_file.load(args.calibration, args.vehicle)
+        return settings
 
     def _source_changed(self, name: str, value: float, t: float, extra: dict[str, object]) -> None:
         self.health_sink(name, value, t, extra)
@@ -145,10 +232,27 @@ class AgentRun:
             if frame is None:
                 sources.on_idle()
                 continue
+            if self._identity_pending:
+                self._publish_identity(frame.timestamp)
             sources.on_frame(frame)
             feed(frame)
             if self.checkpoints is not None and self._checkpoint_due(frame.timestamp):
                 self._save_checkpoint()
+
+    def _publish_identity(self, t: float) -> None:
+        """health/vehicle_identity: 1 the bus matches the installation, 0 unconfirmed, -1 a mismatch."""
+        self._identity_pending = False
+        identity = self.identity
+        assert identity is not None
+        extra = {
+            "status": identity.status,
+            "installation": identity.installation.source,
+            "reasons": list(identity.reasons),
+            "t_ref": t,
+        }
+        self.health_sink("vehicle_identity", STATUS_VALUE[identity.status], t, extra)
+        if identity.status == "mismatch" and not self.quiet:
+            print(f"warning: vehicle identity: {identity.describe()}", file=sys.stderr)
 
     def _checkpoint_due(self, t: float) -> bool:
         """A second of frame time and of wall time since the last: a replay runs many frame seconds to
@@ -168,17 +272,29 @@ class AgentRun:
                 checkpoint.to_json(self.pipeline.learned(), self.vehicle, self.health.learned())
             )
 
+    def _save_calibration(self) -> None:
+        learned = self.pipeline.calibration()
+        if self.calibration_out is None:
+            return
+        if learned is None:
+            # Not an input error: the drive went by without a sample that could teach k.
+            print(f"{self.calibration_out}: not written, this drive had no valid excitation", file=sys.stderr)
+            return
+        calibration_file.save(self.calibration_out, learned, self.vehicle)
+
     def close(self, complete: bool = True) -> None:
         """``complete=False`` (the input turned out bad half-way): the output files are removed, not
         put in place, and there is no summary (the last checkpoint written stays as it was)."""
         if complete:
             self.trip = self.chain.finish()
             self._save_checkpoint()
+            self._save_calibration()
             self.advice.summary(self.trip, self.economy.last_t)
         if self.checkpoints is not None:
             self.checkpoints.close()
         self.advice.close(complete)
         self.health_sink.close(complete)
+        self.security_sink.close(complete)
         self.sink.close(complete)
         if self._own_rerun:
             self.sink.rerun.close(complete)
@@ -187,13 +303,31 @@ class AgentRun:
         if complete and not self.quiet:
             print(self.describe(), file=sys.stderr)
 
+    def _describe_gain(self) -> str:
+        config = self.pipeline.config
+        learned = self.pipeline.calibration()
+        if learned is not None:
+            return (
+                f"calibration drive at {learned.mass_kg:.0f} kg: tractive gain k "
+                f"{learned.tractive_gain:.3f} ± {100 * learned.tractive_gain_sigma:.1f} %, "
+                f"C_rr {learned.crr:.4f} ± {learned.crr_sigma:.4f}, "
+                f"from {learned.valid_excitation_s:.0f} s of valid excitation"
+            )
+        if config.calibration is not None:
+            k = config.calibration
+            return f"tractive gain k {k.tractive_gain:.3f} ± {100 * k.tractive_gain_sigma:.1f} % (calibrated)"
+        return (
+            f"tractive gain k uncalibrated: 1 ± {100 * config.tractive_gain_sigma:.1f} % from the "
+            "installation, in the mass interval"
+        )
+
     def describe(self) -> str:
         counts = self.decoder.report()
         latest = self.sink.latest
         lines = [
             f"frames {counts.get('frames', 0)}, decoded {counts.get('decoded', 0)}, "
-            f"malformed {self.decoder.malformed()}, suspicious {self.decoder.suspicious()} "
-            f"(spoofed groups, contested addresses), samples {self.pipeline.samples} "
+            f"malformed {self.decoder.malformed()}, suspicious {len(self.chain.security.reports)} "
+            f"(security reports), samples {self.pipeline.samples} "
             f"(accepted for mass {self.pipeline.accepted}), wheel-speed outages {self.pipeline.outages}",
             "counters: " + ", ".join(f"{k}={v}" for k, v in counts.items()),
         ]
@@ -210,7 +344,11 @@ class AgentRun:
             if "accelerometer_misoriented" in latest and latest["accelerometer_misoriented"].value:
                 line += " (accelerometer mis-oriented: not used)"
             lines.append(f"{line}; grade from {grade_source}")
+            lines.append(self._describe_gain())
+        if self.identity is not None:
+            lines.append(f"vehicle identity: {self.identity.describe()}")
         lines.append(f"advice given {self.advice.count}; {self.trip.describe()}")
         lines.append(self.health.describe())
         lines.append(self.sources.describe())
+        lines.append(self.chain.security.describe())
         return "\n".join(lines)

@@ -10,7 +10,7 @@ import threading
 import time
 
 from fume_agent.bus_input import LiveFrames
-from fume_agent.commands._common import AgentRun, add_common_arguments
+from fume_agent.commands._common import AgentRun, add_common_arguments, identify_vehicle
 from fume_agent.sources import CHECK_INTERVAL_S
 from fume_hil.bus import default_spec, parse_spec
 from fume_hil.realtime import add_realtime_argument, apply_realtime
@@ -44,18 +44,20 @@ def run(args: argparse.Namespace) -> int:
         timer.daemon = True
         timer.start()
     apply_realtime(args.realtime_priority, "fume-agent")  # before AgentRun starts zenoh's and Rerun's threads
-    agent = AgentRun(args, run_name=f"live-{int(time.time())}", live=True)
+    frames = LiveFrames(
+        spec, stop, poll_s=CHECK_INTERVAL_S, on_open=None if args.quiet else lambda: _listening(spec)
+    )
+    # The installation is checked against (or, not given, chosen from) the bus before any output opens.
+    heard, identity = identify_vehicle(args, frames, live=True)
+    agent = AgentRun(args, run_name=f"live-{int(time.time())}", live=True, identity=identity)
     # Frames make short-lived objects and no cycles worth chasing, while the histories hold many
     # long-lived ones: a full collector pass over those is a latency spike of several milliseconds.
     gc.collect()
     gc.freeze()
     gc.set_threshold(200_000, 50, 100)
-    frames = LiveFrames(
-        spec, stop, poll_s=CHECK_INTERVAL_S, on_open=None if args.quiet else lambda: _listening(spec)
-    )
     complete = False
     try:
-        agent.consume(frames)
+        agent.consume(heard)
         complete = True
     finally:
         agent.close(complete)

@@ -33,11 +33,13 @@ from fume_agent.economy.advisors import (
 from fume_agent.economy.fuel_map import fuel_map_init, fuel_map_rate, fuel_map_update
 from fume_agent.economy.model import EngineLimits, RoadLoad, VehicleModel
 from fume_agent.shared_types import Estimate
+from fume_agent.vehicle_state import VehicleState
 
 TICK_S = 1.0
 ROAD_LOAD_ESTIMATES = ("mass_kg", "c1_n", "c2_n_per_mps", "c3_n_per_mps2")
 
-# The signals the monitor reads; the agent merges them with the pipeline's.
+# The signals the monitor reads, from the vehicle state or as samples of the groups it is told of:
+# what it asks the state to hold (the agent merges them with the other parts').
 WANTED_GROUPS: dict[str, tuple[str, ...]] = {
     "EEC1": ("ActualEnginePctTorque", "ActualEnginePctTorqueFrac", "EngineSpeed"),
     "EEC3": ("NominalFrictionPctTorque",),
@@ -86,8 +88,16 @@ class TripSummary:
 
 
 class EconomyMonitor:
-    def __init__(self, driveline_efficiency: float, publish: Callable[[Advice], None]) -> None:
+    def __init__(
+        self,
+        driveline_efficiency: float,
+        publish: Callable[[Advice], None],
+        vehicle_state: VehicleState | None = None,
+    ) -> None:
+        """It reads ``vehicle_state`` (None: its own, fed by on_group: the monitor run alone)."""
         self.publish = publish
+        self._feeds_state = vehicle_state is None
+        self.state = VehicleState(WANTED_GROUPS) if vehicle_state is None else vehicle_state
         self.model = VehicleModel(driveline_efficiency)
         self.advisors = {
             "cruise_speed": CruiseSpeedAdvisor(),
@@ -97,14 +107,7 @@ class EconomyMonitor:
             "harsh_braking": HarshBrakingAdvisor(),
         }
         self._estimates: dict[str, float] = {}
-        self.reference_torque_nm: float | None = None
-        self._rpm = math.nan
-        self._torque_pct = math.nan
-        self._friction_pct = 0.0
-        self._gear = 0
-        self._locked = False
-        self._shifting = False
-        self._braking = False
+        self._map_reference_nm: float | None = None  # the reference torque the fuel map is made for
         # The second being gathered, and the last closed one's mean speed.
         self._window_start: float | None = None
         self._speeds: list[float] = []
@@ -133,28 +136,20 @@ class EconomyMonitor:
                 self.model.road = RoadLoad(*(self._estimates[name] for name in ROAD_LOAD_ESTIMATES))
 
     def on_group(self, group: Decoded) -> None:
+        """The event of a group: the samples it brings, read with the state's latest values."""
+        if self._feeds_state:
+            self.state.feed(group)
         v, t = group.values, group.timestamp
         name = group.name
         if name == "EEC1":
-            if v["EngineSpeed"] is not None:
-                self._rpm = v["EngineSpeed"]
-            if v["ActualEnginePctTorque"] is not None:
-                self._torque_pct = v["ActualEnginePctTorque"] + (v["ActualEnginePctTorqueFrac"] or 0.0)
             if self._window_start is not None:
-                self._engine.append((self._rpm, self._net_torque()))
-        elif name == "EEC3" and v["NominalFrictionPctTorque"] is not None:
-            self._friction_pct = v["NominalFrictionPctTorque"]
+                self._engine.append((self._rpm(), self._net_torque()))
         elif name == "EC1":
             self._on_ec1(v)
         elif name == "ETC1":
-            self._shifting = (v["TransShiftInProcess"] or 0) > 0
-            self._locked = (v["TorqueConverterLockupEngaged"] or 0) > 0
-            self._window_unlocked |= self._shifting or not self._locked
-        elif name == "ETC2" and v["TransCurrentGear"] is not None:
-            self._gear = int(v["TransCurrentGear"])
+            self._window_unlocked |= self._shifting() or not self._locked()
         elif name == "EBC1":
-            self._braking = (v["EBSBrakeSwitch"] or 0) > 0
-            self._window_braking |= self._braking
+            self._window_braking |= self._braking()
         elif name == "LFE1" and v["EngineFuelRate"] is not None:
             self._on_fuel(v["EngineFuelRate"])
         elif name == "CCVS1":
@@ -162,17 +157,38 @@ class EconomyMonitor:
             if v["WheelBasedVehicleSpeed"] is not None:
                 self._on_speed(t, v["WheelBasedVehicleSpeed"] / 3.6)
 
+    # --- the vehicle state's latest values ------------------------------------------------------
+
+    def _rpm(self) -> float:
+        rpm = self.state.engine_speed_rpm
+        return math.nan if rpm is None else rpm
+
+    def _shifting(self) -> bool:
+        return (self.state.value("ETC1", "TransShiftInProcess") or 0) > 0
+
+    def _locked(self) -> bool:
+        return (self.state.value("ETC1", "TorqueConverterLockupEngaged") or 0) > 0
+
+    def _braking(self) -> bool:
+        return (self.state.value("EBC1", "EBSBrakeSwitch") or 0) > 0
+
+    def _gear(self) -> int:
+        gear = self.state.current_gear
+        return 0 if gear is None else int(gear)
+
     def _net_torque(self) -> float:
-        if self.reference_torque_nm is None or not math.isfinite(self._torque_pct):
+        state = self.state
+        reference, pct = state.reference_torque_nm, state.engine_torque_pct
+        if reference is None or pct is None:
             return math.nan
-        return (self._torque_pct - self._friction_pct) / 100.0 * self.reference_torque_nm
+        return (pct - (state.friction_torque_pct or 0.0)) / 100.0 * reference
 
     def _on_ec1(self, v: dict[str, float | None]) -> None:
         reference = v["EngineReferenceTorque"]
         if not reference:
             return
-        if self.reference_torque_nm != reference:
-            self.reference_torque_nm = reference
+        if self._map_reference_nm != reference:
+            self._map_reference_nm = reference
             self.model.fuel_map = fuel_map_init(reference)
         speeds = [v["EngineSpeedAtIdlePoint1"], *(v[f"EngineSpeedAtPoint{k}"] for k in range(2, 6))]
         torques = [v["EnginePctTorqueAtIdlePoint1"], *(v[f"EnginePctTorqueAtPoint{k}"] for k in range(2, 6))]
@@ -190,9 +206,9 @@ class EconomyMonitor:
         if self._window_start is not None:
             self._fuel.append(fuel_lph)
         # EEC1 comes five times as often as LFE1: its latest values are at most one period old.
-        torque = self._net_torque()
-        if math.isfinite(self._rpm) and math.isfinite(torque) and not self._shifting:
-            self._map_batch.append((self._rpm, torque, fuel_lph))
+        torque, rpm = self._net_torque(), self._rpm()
+        if math.isfinite(rpm) and math.isfinite(torque) and not self._shifting():
+            self._map_batch.append((rpm, torque, fuel_lph))
 
     def _on_speed(self, t: float, speed: float) -> None:
         if self._window_start is None:
@@ -217,9 +233,9 @@ class EconomyMonitor:
         speed = float(np.mean(self._speeds))
         accel = 0.0 if self._previous_speed is None else (speed - self._previous_speed) / TICK_S
         self._previous_speed = speed
-        engine = np.array(self._engine) if self._engine else np.array([[self._rpm, self._net_torque()]])
+        engine = np.array(self._engine) if self._engine else np.array([[self._rpm(), self._net_torque()]])
         fuel = float(np.mean(self._fuel)) if self._fuel else self._last_fuel_lph
-        locked = not self._window_unlocked and self._locked
+        locked = not self._window_unlocked and self._locked()
         tick = Tick(
             t,
             speed,
@@ -228,9 +244,9 @@ class EconomyMonitor:
             float(np.mean(engine[:, 0])),
             float(np.mean(engine[:, 1])),
             fuel if math.isfinite(fuel) else 0.0,
-            self._gear,
+            self._gear(),
             locked,
-            self._window_braking or self._braking,
+            self._window_braking or self._braking(),
         )
         self._speeds.clear()
         self._fuel.clear()

@@ -7,9 +7,8 @@ The acceleration balance a = F/m − (C1 + C2·v + C3·v²)/m − g·sin(α) is 
 come out near 9.81 m/s²; far from it, the accelerometer is mounted wrongly.
 
 Without an accelerometer there is no grade to put in φ. The last parameter then becomes
-w = g·sin(α) itself, with regressor −1 and a random walk fast enough to follow the road
-(:data:`JOINT_GRADE_DRIFT`): grade and mass are estimated jointly, mass from the force transients
-the slowly changing grade cannot explain.
+w = g·sin(α) itself, with regressor −1 and a random walk fast enough to follow the road: grade and
+mass are estimated jointly, each sample teaching only what it can (estimators/joint_grade.py).
 
 Two filters share one measurement update and differ in how they forget:
 
@@ -40,13 +39,6 @@ MAX_COVARIANCE_TRACE = 1.0  # a few times the prior: forgetting must not wind P 
 # Random-walk standard deviations per 0.1 s sample, in scaled units. Mass and resistance drift only
 # with fuel burn and tyre temperature; g does not drift.
 DEFAULT_DRIFT = np.array([2e-6, 2e-6, 2e-6, 2e-6, 0.0])
-# Joint grade: g·sin(α) wanders about 0.02 m/s² per √s (≈ 0.2 % grade per √s), per 0.1 s sample.
-# Mass is then learned from force changes faster than the grade changes. On flat roads that works
-# (within 2 % on the transient cycle); on hilly ones a driver holding speed pushes harder uphill, force
-# follows grade, and "a heavier truck" explains the force as well as the grade does: mass comes out
-# 30 to 70 % heavy there (the benchmark's no-accelerometer rows). A looser grade trades that bias for
-# noise, and the speed derivative's smoothing biases the fast force changes the same way.
-JOINT_GRADE_DRIFT = np.array([2e-6, 0.0, 2e-6, 2e-6, 0.02 * math.sqrt(0.1)])
 
 
 @dataclass(frozen=True)
@@ -186,23 +178,29 @@ class PhysicalEstimate:
     g_half_width: float
 
 
-def physical(state: ParameterState, rotating_mass_kg: float = 0.0) -> PhysicalEstimate:
+def physical(
+    state: ParameterState, rotating_mass_kg: float = 0.0, gain: float = 1.0, gain_sigma: float = 0.0
+) -> PhysicalEstimate:
     """Physical parameters with 95 % intervals, from the filter state.
 
     The filter identifies the mass the force balance sees; ``rotating_mass_kg`` (wheels and axles,
-    J_w / r²) is part of it but not of the vehicle's mass, so it is taken off the reported mass.
+    J_w / r²) is part of it but not of the vehicle's mass, so it is taken off the reported mass. With a
+    tractive gain k (the true wheel force over the computed one, ``gain`` ± ``gain_sigma`` relative) the
+    filter's first parameter is k/m: the mass is k over it, as uncertain as both together.
     """
     theta = state.theta * SCALE
     inv_mass = theta[0]
-    inertial = 1.0 / inv_mass if inv_mass > 0 else math.inf
+    inertial = gain / inv_mass if inv_mass > 0 else math.inf
     # P assumes MEASUREMENT_VAR; rescale by the residual variance actually seen.
     noise_ratio = max(state.noise_var / MEASUREMENT_VAR, 1.0)
     sigma = np.sqrt(np.maximum(np.diag(state.covariance) * noise_ratio, 0.0)) * SCALE
-    low_inv, high_inv = inv_mass + 1.96 * sigma[0], inv_mass - 1.96 * sigma[0]
-    ci = (
-        1.0 / low_inv - rotating_mass_kg if low_inv > 0 else 0.0,
-        1.0 / high_inv - rotating_mass_kg if high_inv > 0 else math.inf,
-    )
+    ci = (0.0, math.inf)
+    if inv_mass > 0:
+        relative = math.hypot(sigma[0] / inv_mass, gain_sigma)
+        ci = (
+            inertial / (1.0 + 1.96 * relative) - rotating_mass_kg,
+            inertial / (1.0 - 1.96 * relative) - rotating_mass_kg if 1.96 * relative < 1.0 else math.inf,
+        )
     # Road-load coefficients were identified per unit of inertial mass.
     return PhysicalEstimate(
         inertial - rotating_mass_kg,

@@ -22,8 +22,10 @@ from dataclasses import dataclass
 
 G = 9.80665
 INCLINOMETER_TIME_S = 120.0
-# A bracket is fitted to about ±0.3° (one sigma): the offset's prior.
-MOUNTING_SIGMA_MPS2 = G * math.radians(0.3)
+# The offset's prior: the bracket and the frame rail it sits on are square to about ±1° (two sigma),
+# and an automotive MEMS accelerometer's zero-g offset over temperature is about ±0.05 m/s² (one
+# sigma) after its ECU's trim [U].
+MOUNTING_SIGMA_MPS2 = math.hypot(G * math.radians(0.5), 0.05)
 
 
 @dataclass(frozen=True)

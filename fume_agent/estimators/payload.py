@@ -16,6 +16,7 @@ from typing import Literal
 
 import numpy as np
 
+from fume_agent.estimators.joint_grade import joint_grade_update
 from fume_agent.estimators.mass import (
     DEFAULT_DRIFT,
     ParameterState,
@@ -42,11 +43,20 @@ class PayloadAwareFilter:
     changes: int = 0  # candidates adopted
     _forked_at: int = 0
 
-    def update(self, phi: np.ndarray, accel: np.ndarray, valid: np.ndarray) -> np.ndarray:
-        """Run samples through the filter (and a pending candidate); returns the filter's θ track."""
-        track, self.state = self._step(phi, accel, valid, self.state)
+    def update(
+        self,
+        phi: np.ndarray,
+        accel: np.ndarray,
+        valid: np.ndarray,
+        joint: tuple[np.ndarray, tuple[float, float]] | None = None,
+    ) -> np.ndarray:
+        """Run samples through the filter (and a pending candidate); returns the filter's θ track.
+
+        ``joint``: grade estimated with mass (Kalman only), as each sample's level and 1/m's bounds
+        (estimators/joint_grade.py); ``valid`` then is not used."""
+        track, self.state = self._step(phi, accel, valid, self.state, joint)
         if self.candidate is not None:
-            _, self.candidate = self._step(phi, accel, valid, self.candidate)
+            _, self.candidate = self._step(phi, accel, valid, self.candidate, joint)
             if self.candidate.log_likelihood - self.state.log_likelihood > ADOPT_LOG_RATIO:
                 self.state, self.candidate = self.candidate, None
                 self.changes += 1
@@ -61,8 +71,18 @@ class PayloadAwareFilter:
         self._forked_at = self.state.accepted
 
     def _step(
-        self, phi: np.ndarray, accel: np.ndarray, valid: np.ndarray, state: ParameterState
+        self,
+        phi: np.ndarray,
+        accel: np.ndarray,
+        valid: np.ndarray,
+        state: ParameterState,
+        joint: tuple[np.ndarray, tuple[float, float]] | None,
     ) -> tuple[np.ndarray, ParameterState]:
+        if joint is not None:
+            if self.kind != "kalman":
+                raise ValueError("only the Kalman filter can follow a joint grade")
+            level, bounds = joint
+            return joint_grade_update(phi, accel, level, state, self.drift, bounds)
         if self.kind == "kalman":
             return kalman_update(phi, accel, valid, state, self.drift)
         return rls_update(phi, accel, valid, state)

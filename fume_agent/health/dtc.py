@@ -1,8 +1,9 @@
 """Active trouble codes from DM1 (PGN 65226): per source address, the DTC list, lamps and occurrence counts.
 
 Each ECU sends its DM1 every second and on a change, as one frame for up to one DTC and by BAM for
-more: every DM1 is that ECU's whole active list, so a code missing from the next one has cleared.
-A malformed DM1 is counted and otherwise ignored (the previous list stands).
+more: every DM1 is that ECU's whole active list, so a code missing from the next one has cleared. A
+DM1 is read as far as its length goes (a DTC cut off by it is not available); one that breaks the
+rules (a legacy conversion method) is counted and otherwise ignored (the previous list stands).
 """
 
 from __future__ import annotations
@@ -44,8 +45,12 @@ class DtcTracker:
     def on_dm1(self, source: int, timestamp: float, data: bytes) -> list[DtcChange]:
         """The changes this DM1 brings: codes that became active, changed count, or cleared."""
         self.counters["dm1"] += 1
+        if len(data) < 2:  # not even the lamps: nothing said, the list stands
+            self.counters["dm1_without_lamps"] += 1
+            return []
         try:
-            lamps, dtcs = decode_dm1(data)
+            # A DM1 of any length: a DTC the length cuts off is not available, not an error.
+            lamps, dtcs = decode_dm1(data[: 2 + (len(data) - 2) // 4 * 4])
         except ValueError:
             self.counters["dm1_malformed"] += 1
             return []

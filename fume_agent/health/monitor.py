@@ -52,7 +52,8 @@ from fume_agent.health.fuel import FuelMap
 from fume_agent.health.learned import ForceBalanceReference, HealthLearned, LaggedLoad
 from fume_agent.health.thermal import WARM_COOLANT_C, OilPressureLaw
 from fume_agent.shared_types import AgentConfig, Estimate
-from fume_agent.signals import History, SpeedMap, trusted_pitch_deg
+from fume_agent.signals import History, SpeedMap
+from fume_agent.vehicle_state import ResumedEngineConstants, VehicleState, mean_of
 
 HORIZON_S = 7200.0  # the stated test horizon: two hours of driving
 FALSE_ALARM_MARGIN = 10.0  # ... and an in-control run length ten times that, all channels together
@@ -89,8 +90,8 @@ SETTLE_S = 1.5
 SLOPE_WINDOW_S = 0.1  # either side of the instant: SSI comes every 100 ms
 # Engine friction: standing, on the brake, accelerator up, for this long around the instant judged.
 IDLE_BEFORE_S, IDLE_AFTER_S, IDLE_LAG_S = 3.0, 1.0, 1.5
-STANDSTILL_KPH = 0.5  # CCVS1 speed noise (~0.07 km/h) goes on at a standstill
-IDLE_BRAKE_PCT = 5.2  # the transmission frees the turbine from about 5 % brake
+# The standstill speed and the brake position of the idle check are the installation's (HealthConfig):
+# the emulated CCVS1's 0.07 km/h of noise at a stop and its transmission's 5 % are no real truck's.
 # Fuel: the map is learned from this much working operation, then the residual only where it applies.
 FUEL_FIT_S = 200.0
 FUEL_MIN_WORK_PCT = 10.0  # below, idle fuel dominates and a worn injector hardly shows
@@ -113,6 +114,8 @@ class HealthConfig:
     # The edges of the coolant's regulated band (see AgentConfig); None: the calibrated level only.
     coolant_regulated_max_c: float | None = None
     coolant_regulated_min_c: float | None = None
+    standstill_kph: float = AgentConfig.standstill_kph
+    idle_brake_pct: float = AgentConfig.idle_brake_pct
 
     @classmethod
     def of(cls, config: AgentConfig) -> HealthConfig:
@@ -122,13 +125,27 @@ class HealthConfig:
             config.wheel_rotating_mass_kg,
             config.coolant_regulated_max_c,
             config.coolant_regulated_min_c,
+            config.standstill_kph,
+            config.idle_brake_pct,
         )
 
 
-class HealthMonitor:
-    def __init__(self, emit: Callable[[str, float, float, dict[str, Any]], None], config: HealthConfig):
-        """``emit(name, value, t_sim, extra)`` for every health sample; ``t_ref`` is in ``extra``."""
+def _slope_grade(pitch_deg: float) -> float:
+    return math.tan(math.radians(pitch_deg))
+
+
+class HealthMonitor(ResumedEngineConstants):
+    def __init__(
+        self,
+        emit: Callable[[str, float, float, dict[str, Any]], None],
+        config: HealthConfig,
+        vehicle_state: VehicleState | None = None,
+    ):
+        """``emit(name, value, t_sim, extra)`` for every health sample; ``t_ref`` is in ``extra``. It reads
+        ``vehicle_state`` (None: its own, fed by on_group: the monitor run alone)."""
         self.config = config
+        self._feeds_state = vehicle_state is None
+        self.state = VehicleState(WANTED_GROUPS) if vehicle_state is None else vehicle_state
         self._emit_sample = emit
         thresholds = _thresholds()
         edges = {
@@ -141,24 +158,12 @@ class HealthMonitor:
         }
         self.dtcs = DtcTracker()
         self.newest_frame_time = -math.inf
-        self.torque_pct = History()
-        self.engine_rpm = History()
-        self.friction_pct = History()
         # EEC3's friction comes in whole percent: at a given speed its rounding is a fixed error, so the
         # force balance reads the map through it instead (the idle residual's speed does not move).
         self.friction_map = SpeedMap()
-        self.shifting = History()
-        self.unlocked = History()
-        self.braking = History()
         self.not_idle = History()
-        self.slope_grade = History()  # SSI's pitch as a grade, where the bus has a slope sensor
-        self.reference_torque_nm: float | None = None
-        self.engine_inertia_kgm2 = 0.0
-        self._speed_kph: float | None = None
-        self._brake_pct: float | None = None
-        self._accel_pedal_pct: float | None = None
+        # Resumed from a checkpoint, until EC1 is heard.
         self._next_idle_check = -math.inf
-        self._oil_c: float | None = None
         self._warm = False
         self.fuel_map = FuelMap()
         self.oil_law = OilPressureLaw()
@@ -181,9 +186,13 @@ class HealthMonitor:
     def _emit(self, name: str, value: float, t_ref: float, extra: dict[str, Any]) -> None:
         self._emit_sample(name, value, max(self.newest_frame_time, t_ref), {"t_ref": t_ref, **extra})
 
+    # --- the vehicle state it reads ----------------------------------------------------------
+
     # --- decoded groups -----------------------------------------------------------------------
 
     def on_group(self, group: Decoded) -> None:
+        if self._feeds_state:
+            self.state.feed(group)
         t = group.timestamp
         self.newest_frame_time = max(self.newest_frame_time, t)
         handler = _HANDLERS.get(group.name)
@@ -191,62 +200,25 @@ class HealthMonitor:
             handler(self, t, group.values)
 
     def _on_eec1(self, t: float, v: dict[str, float | None]) -> None:
-        pct, frac = v["ActualEnginePctTorque"], v["ActualEnginePctTorqueFrac"]
-        if pct is not None:
-            self.torque_pct.append(t, pct + (frac or 0.0))
-        if v["EngineSpeed"] is not None:
-            self.engine_rpm.append(t, v["EngineSpeed"])
         if t >= self._next_idle_check:
             self._next_idle_check = t + 1.0
             self._idle_sample(t - IDLE_LAG_S)
 
-    def _on_eec2(self, t: float, v: dict[str, float | None]) -> None:
-        self._accel_pedal_pct = v["AccelPedalPosition1"]
-        self._update_idle(t)
-
     def _on_eec3(self, t: float, v: dict[str, float | None]) -> None:
-        friction, rpm = v["NominalFrictionPctTorque"], self.engine_rpm.at(t)
-        if friction is not None:
-            self.friction_pct.append(t, friction)
-            if rpm is not None:
-                self.friction_map.add(rpm, friction)
+        friction, rpm = v["NominalFrictionPctTorque"], self.state.engine_rpm.at(t)
+        if friction is not None and rpm is not None:
+            self.friction_map.add(rpm, friction)
 
-    def _on_ec1(self, t: float, v: dict[str, float | None]) -> None:
-        if v["EngineReferenceTorque"]:
-            self.reference_torque_nm = v["EngineReferenceTorque"]
-        if v["EngineMomentOfInertia"] is not None:
-            self.engine_inertia_kgm2 = v["EngineMomentOfInertia"]
-
-    def _on_etc1(self, t: float, v: dict[str, float | None]) -> None:
-        shifting = v["TransShiftInProcess"]
-        self.shifting.append_change(t, 1.0 if shifting is None else shifting)
-        lockup = v["TorqueConverterLockupEngaged"]
-        self.unlocked.append_change(t, 1.0 if lockup is None else 1.0 - lockup)
-
-    def _on_ebc1(self, t: float, v: dict[str, float | None]) -> None:
-        pedal, switch = v["BrakePedalPosition"], v["EBSBrakeSwitch"]
-        self.braking.append_change(t, 1.0 if (switch or 0) > 0 or (pedal or 0) > 1.0 else 0.0)
-        self._brake_pct = pedal
-        self._update_idle(t)
-
-    def _on_ssi(self, t: float, v: dict[str, float | None]) -> None:
-        pitch = trusted_pitch_deg(v)
-        if pitch is not None:
-            self.slope_grade.append(t, math.tan(math.radians(pitch)))
-
-    def _on_ccvs1(self, t: float, v: dict[str, float | None]) -> None:
-        if v["BrakeSwitch"]:
-            self.braking.append_change(t, 1.0)
-        self._speed_kph = v["WheelBasedVehicleSpeed"]
+    def _on_idle_input(self, t: float, v: dict[str, float | None]) -> None:
         self._update_idle(t)
 
     def _on_lfe1(self, t: float, v: dict[str, float | None]) -> None:
         fuel = v["EngineFuelRate"]
-        if fuel is None or self.shifting.any_above(t - GUARD_S, t + GUARD_S, 0.5):
+        if fuel is None or self.state.shifting.any_above(t - GUARD_S, t + GUARD_S, 0.5):
             return
-        pct = self.torque_pct.mean(t - 0.05, t + 0.05)
-        rpm = self.engine_rpm.mean(t - 0.05, t + 0.05)
-        friction = self.friction_pct.at(t)
+        pct = self.state.torque_pct.mean(t - 0.05, t + 0.05)
+        rpm = self.state.engine_rpm.mean(t - 0.05, t + 0.05)
+        friction = self.state.friction_pct.at(t)
         if pct is None or rpm is None or friction is None or pct - friction < FUEL_MIN_WORK_PCT:
             return
         fuel_map = self.fuel_map
@@ -260,7 +232,6 @@ class HealthMonitor:
             self.channels["fuel_efficiency"].add(t, residual, 0.1)
 
     def _on_et1(self, t: float, v: dict[str, float | None]) -> None:
-        self._oil_c = v["EngineOilTemperature1"]
         coolant = v["EngineCoolantTemperature"]
         if coolant is None:
             return
@@ -270,8 +241,8 @@ class HealthMonitor:
             self.channels["coolant_low"].add(t, coolant, 1.0)
 
     def _on_eflp1(self, t: float, v: dict[str, float | None]) -> None:
-        pressure, oil = v["EngineOilPressure1"], self._oil_c
-        rpm = self.engine_rpm.mean(t - 0.05, t + 0.05)
+        pressure, oil = v["EngineOilPressure1"], self.state.value("ET1", "EngineOilTemperature1")
+        rpm = self.state.engine_rpm.mean(t - 0.05, t + 0.05)
         if pressure is None or oil is None or rpm is None or rpm < 400 or pressure <= 0:
             return
         law = self.oil_law
@@ -285,12 +256,15 @@ class HealthMonitor:
     # --- engine friction at a free idle -------------------------------------------------------
 
     def _update_idle(self, t: float) -> None:
+        state = self.state
+        speed_kph = state.value("CCVS1", "WheelBasedVehicleSpeed")
+        accel_pedal_pct = state.value("EEC2", "AccelPedalPosition1")
         idle = (
-            self._speed_kph is not None
-            and self._speed_kph < STANDSTILL_KPH
-            and (self._brake_pct or 0.0) >= IDLE_BRAKE_PCT
-            and self._accel_pedal_pct is not None
-            and self._accel_pedal_pct < 1.0
+            speed_kph is not None
+            and speed_kph < self.config.standstill_kph
+            and (state.value("EBC1", "BrakePedalPosition") or 0.0) >= self.config.idle_brake_pct
+            and accel_pedal_pct is not None
+            and accel_pedal_pct < 1.0
         )
         self.not_idle.append_change(t, 0.0 if idle else 1.0)
 
@@ -299,8 +273,8 @@ class HealthMonitor:
             return
         if self.not_idle.any_above(t - IDLE_BEFORE_S, t + IDLE_AFTER_S, 0.5):
             return
-        pct = self.torque_pct.mean(t - 0.5, t + 0.5)
-        friction = self.friction_pct.at(t)
+        pct = self.state.torque_pct.mean(t - 0.5, t + 0.5)
+        friction = self.state.friction_pct.at(t)
         if pct is not None and friction is not None:
             self.channels["engine_friction"].add(t, engine_friction_residual(pct, friction), 1.0)
 
@@ -378,23 +352,24 @@ class HealthMonitor:
         if load is None or reference is None or speed < MIN_SPEED_MPS or not math.isfinite(speed):
             return
         if (
-            self.braking.any_above(t - GUARD_S, t + GUARD_S, 0.5)
-            or self.shifting.any_above(t - SETTLE_S, t + GUARD_S, 0.5)
-            or self.unlocked.any_above(t - SETTLE_S, t + GUARD_S, 0.5)
+            self.state.braking.any_above(t - GUARD_S, t + GUARD_S, 0.5)
+            or self.state.shifting.any_above(t - SETTLE_S, t + GUARD_S, 0.5)
+            or self.state.unlocked.any_above(t - SETTLE_S, t + GUARD_S, 0.5)
         ):
             return
-        pct = self.torque_pct.mean(t - 0.05, t + 0.05)
-        rpm = self.engine_rpm.mean(t - 0.05, t + 0.05)
+        pct = self.state.torque_pct.mean(t - 0.05, t + 0.05)
+        rpm = self.state.engine_rpm.mean(t - 0.05, t + 0.05)
         if pct is None or rpm is None:
             return
         if pct - self.friction_map.at(rpm) < MIN_NET_TORQUE_PCT:
             return
         accel, grade = self._instant["accel_mps2"], self._instant["grade"]
         offset = self._latest.get("accelerometer_offset_mps2", 0.0)
-        if self.slope_grade.values:
+        pitch = self.state.pitch_deg
+        if pitch.values:
             # Once the bus has a slope sensor its grade is used alone (see force_balance.py): a block
             # mixing it with the estimator's would wander by the accelerometer offset's error.
-            slope = self.slope_grade.mean(t - SLOPE_WINDOW_S, t + SLOPE_WINDOW_S)
+            slope = mean_of(pitch, t - SLOPE_WINDOW_S, t + SLOPE_WINDOW_S, _slope_grade)
             grade = math.nan if slope is None else slope
             offset = 0.0  # the accelerometer's offset is not in it, so none is taken out
         if not (math.isfinite(accel) and math.isfinite(grade)):
@@ -474,8 +449,7 @@ class HealthMonitor:
 
     def resume(self, learned: HealthLearned) -> None:
         """Carry on from ``learned``: every channel judges from its first block again."""
-        self.reference_torque_nm = learned.reference_torque_nm
-        self.engine_inertia_kgm2 = learned.engine_inertia_kgm2
+        self.resume_engine_constants(learned.reference_torque_nm, learned.engine_inertia_kgm2)
         self.friction_map = copy.deepcopy(learned.friction_map)
         self.fuel_map = copy.deepcopy(learned.fuel_map)
         self.oil_law = copy.deepcopy(learned.oil_law)
@@ -507,7 +481,8 @@ class HealthMonitor:
         )
 
 
-# The signals the handlers read (merged with the pipeline's, so the decoder unpacks each group once).
+# The signals the monitor reads, from the vehicle state or as its handlers' samples: what it asks the
+# state to hold (merged with the other parts', so the decoder unpacks each group once).
 WANTED_GROUPS: dict[str, tuple[str, ...]] = {
     "EEC1": ("ActualEnginePctTorque", "ActualEnginePctTorqueFrac", "EngineSpeed"),
     "EEC2": ("AccelPedalPosition1",),
@@ -523,16 +498,13 @@ WANTED_GROUPS: dict[str, tuple[str, ...]] = {
 }
 _HANDLERS: dict[str, Callable[[HealthMonitor, float, dict[str, float | None]], None]] = {
     "EEC1": HealthMonitor._on_eec1,
-    "EEC2": HealthMonitor._on_eec2,
+    "EEC2": HealthMonitor._on_idle_input,
     "EEC3": HealthMonitor._on_eec3,
-    "EC1": HealthMonitor._on_ec1,
-    "ETC1": HealthMonitor._on_etc1,
-    "EBC1": HealthMonitor._on_ebc1,
-    "CCVS1": HealthMonitor._on_ccvs1,
+    "EBC1": HealthMonitor._on_idle_input,
+    "CCVS1": HealthMonitor._on_idle_input,
     "LFE1": HealthMonitor._on_lfe1,
     "ET1": HealthMonitor._on_et1,
     "EFL_P1": HealthMonitor._on_eflp1,
-    "SSI": HealthMonitor._on_ssi,
 }
 
 

@@ -17,11 +17,18 @@ def test_pgn_index_ignores_priority():
     assert decoded.source == 0xEE
 
 
-def test_without_the_source_guard_every_source_is_decoded():
-    decoder = J1939Decoder(guard_sources=False)
+def test_every_source_is_decoded_and_claims_go_to_the_hook():
+    decoder = J1939Decoder()
+    claims = []
+    decoder.on_claim = lambda *claim: claims.append(claim)
     data = bytes([0xFF, 0x00, 0x32, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF])
     sources = [decoder.feed(_frame(0x18FEF100 | sa, data)).source for sa in (0x00, 0x17, 0xEE)]
-    assert sources == [0x00, 0x17, 0xEE] and decoder.suspicious() == 0
+    assert sources == [0x00, 0x17, 0xEE]
+    name = (0x2A000).to_bytes(8, "little")
+    for sa in (0x00, 0x00, 0xFE):  # the same NAME twice, then a Cannot Claim: all told, none refused
+        decoder.feed(_frame(0x18EEFF00 | sa, name, timestamp=1.0))
+    assert claims == [(0x00, 0x2A000, 1.0), (0x00, 0x2A000, 1.0), (0xFE, 0x2A000, 1.0)]
+    assert decoder.feed(_frame(0x18FEF100, data)).source == 0x00 and decoder.malformed() == 0
 
 
 def test_not_available_and_error_codes_become_none():
@@ -36,7 +43,6 @@ def test_not_available_and_error_codes_become_none():
 def test_malformed_traffic_is_counted_never_raised():
     decoder = J1939Decoder()
     frames = [
-        _frame(0x0CF00400, b"\x00\x01"),  # EEC1 with DLC 2
         _frame(0x123, bytes(8), extended=False),  # an 11-bit frame on a J1939 bus
         _frame(0x0, b"", is_error_frame=True),
         _frame(0x1CEBFF00, bytes([1, 2, 3, 4, 5, 6, 7, 8])),  # TP.DT with no BAM announced
@@ -45,13 +51,12 @@ def test_malformed_traffic_is_counted_never_raised():
     ]
     assert all(decoder.feed(frame) is None for frame in frames)
     report = decoder.report()
-    assert report["bad_length_EEC1"] == 1
     assert report["not_j1939"] == 1
     assert report["error_frames"] == 1
     assert report["tp_dt_without_session"] == 1
     assert report["unknown_pgn"] == 1
     assert report["network_management"] == 1
-    assert decoder.malformed() == 4
+    assert decoder.malformed() == 3
 
 
 def test_unpacking_agrees_with_cantools_decode_on_random_data():
@@ -88,12 +93,20 @@ def test_a_decoder_can_be_told_which_groups_and_signals_to_unpack():
     assert decoder.report()["not_wanted"] == 1 and decoder.malformed() == 0
 
 
-def test_a_group_is_length_checked_before_it_is_skipped_as_not_wanted():
-    decoder = J1939Decoder(wanted={"CCVS1": ("WheelBasedVehicleSpeed",)})
+def test_a_group_of_another_length_is_decoded_as_far_as_it_goes():
+    decoder = J1939Decoder(wanted={"EEC1": ("ActualEnginePctTorque", "EngineSpeed")})
+    eec1 = bytes([0xFF, 0x7D, 0xA0, 0x80, 0x25, 0xFF, 0xFF, 0xFF])  # 35 %, 1200 rpm (bytes 4-5)
     for _ in range(2):  # the second time from the identifier cache
-        assert decoder.feed(_frame(0x0CF00400, b"\x00\x01")) is None
-    assert decoder.report() == {"bad_length_EEC1": 2, "frames": 2}
-    assert decoder.malformed() == 2
+        short = decoder.feed(_frame(0x0CF00400, eec1[:4])).values
+        assert short == {"ActualEnginePctTorque": 35.0, "EngineSpeed": None}  # the speed is cut off
+    assert decoder.feed(_frame(0x0CF00400, eec1 + b"\x00")).values["EngineSpeed"] == 1200.0
+    assert decoder.feed(_frame(0x0CF00400, b"")).values == {
+        "ActualEnginePctTorque": None,
+        "EngineSpeed": None,
+    }
+    assert decoder.feed(_frame(0x18FEF100, b"\x00")) is None  # CCVS1: not wanted, at any length
+    assert decoder.report() == {"decoded": 4, "frames": 5, "not_wanted": 1}
+    assert decoder.malformed() == 0
 
 
 def test_the_identifier_cache_stays_bounded_and_every_frame_is_still_counted():
@@ -131,7 +144,14 @@ def test_an_older_revisions_ec1_by_bam_is_decoded_as_far_as_it_goes():
     assert decoded[15].values["EngineSpeedAtPoint5"] == 1800.0
 
 
-def test_a_single_frame_of_a_multi_packet_groups_length_is_still_malformed():
+def test_ec1_without_transport_is_decoded_as_far_as_its_frame_goes():
+    """EC1 in one frame (an 8-byte CAN frame, or a CAN FD frame of the older revision's 34 bytes)."""
+    payload = bytearray(b"\xff" * 34)
+    payload[19:21] = (2500).to_bytes(2, "little")  # SPN 544, reference torque
+    payload[0:2] = round(600 / 0.125).to_bytes(2, "little")  # SPN 188, speed at idle
     decoder = J1939Decoder()
-    assert decoder.feed(_frame(0x18FEE300, bytes(34))) is None
-    assert decoder.report()["bad_length_EC1"] == 1
+    whole = decoder.feed(_frame(0x18FEE300, bytes(payload))).values
+    first = decoder.feed(_frame(0x18FEE300, bytes(payload[:8]))).values
+    assert whole["EngineReferenceTorque"] == 2500.0 and whole["EngineSpeedAtIdlePoint1"] == 600.0
+    assert first["EngineReferenceTorque"] is None and first["EngineSpeedAtIdlePoint1"] == 600.0
+    assert decoder.malformed() == 0

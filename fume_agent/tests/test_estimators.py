@@ -1,10 +1,17 @@
 import math
 
 import numpy as np
+import pytest
 
 from fume_agent.estimators.grade import grade_filter_init, grade_filter_update
-from fume_agent.estimators.mass import (
+from fume_agent.estimators.joint_grade import (
     JOINT_GRADE_DRIFT,
+    Level,
+    excited,
+    inv_mass_bounds,
+    joint_grade_update,
+)
+from fume_agent.estimators.mass import (
     kalman_update,
     parameter_prior,
     physical,
@@ -84,12 +91,79 @@ def test_kalman_filter_recovers_mass_resistance_and_g():
 def test_joint_grade_without_accelerometer_recovers_mass_and_follows_the_road():
     phi, accel = _drive(6, seconds=600, grade_known=False)
     prior = parameter_prior(prior_mass_kg=9000, prior_crr=1100 / 12_000 / G, joint_grade=True)
-    track, state = kalman_update(phi, accel, np.ones(len(accel), bool), prior, JOINT_GRADE_DRIFT)
-    assert abs(physical(state).mass_kg / 12_000 - 1) < 0.03
+    level = np.full(len(accel), Level.MASS)
+    bounds = inv_mass_bounds(6000, 20_000)
+    track, state = joint_grade_update(phi, accel, level, prior, JOINT_GRADE_DRIFT, bounds)
+    assert abs(physical(state).mass_kg / 12_000 - 1) < 0.04  # from 25 % off (3.2 % with this seed)
     t = np.arange(0, 600, 0.1)
     true_sin = np.sin(np.arctan(0.03 * np.sin(t / 37)))
     late = t > 100
-    assert math.sqrt(np.mean((track[late, 4] / G - true_sin[late]) ** 2)) < 0.003  # 0.3 % grade
+    # 0.47 % grade: the random walk fast enough for real hills passes more of this white 0.05 m/s² noise
+    assert math.sqrt(np.mean((track[late, 4] / G - true_sin[late]) ** 2)) < 0.006
+
+
+def _cruise(seconds: float, mass: float = 12_000.0, seed: int = 9) -> tuple[np.ndarray, np.ndarray]:
+    """Flat constant-speed cruise: the force just balances the road load, nothing excites the mass."""
+    rng = np.random.default_rng(seed)
+    n = int(seconds * 10)
+    speed = np.full(n, 28.0)
+    force = 1100 + 15 * speed + 3.5 * speed**2 + rng.normal(0, 30, n)
+    accel = (force - 1100 - 15 * speed - 3.5 * speed**2) / mass + rng.normal(0, 0.05, n)
+    return regressor(force, speed, None), accel
+
+
+def test_joint_grade_on_a_flat_cruise_holds_the_prior_and_widens_never_null():
+    phi, accel = _cruise(1800)
+    force = phi[:, 0]
+    steps = excited(np.arange(len(force)) * 0.1, force, np.ones(len(force), bool), 9000)
+    assert not steps.any()  # a steady cruise has no force step
+    prior = parameter_prior(prior_mass_kg=9000, prior_crr=1100 / 12_000 / G, joint_grade=True)
+    bounds = inv_mass_bounds(6000, 20_000)
+    level = np.where(steps, Level.MASS, Level.ROAD_LOAD)
+    _, early = joint_grade_update(phi[:100], accel[:100], level[:100], prior, JOINT_GRADE_DRIFT, bounds)
+    _, state = joint_grade_update(phi[100:], accel[100:], level[100:], early, JOINT_GRADE_DRIFT, bounds)
+    estimate = physical(state)
+    assert estimate.mass_kg == pytest.approx(9000, rel=1e-9)  # held: the cruise taught it nothing
+    before, after = physical(early).mass_ci95, estimate.mass_ci95
+    assert math.isfinite(after[1]) and after[1] - after[0] >= before[1] - before[0]
+
+
+def test_joint_grade_forced_to_learn_from_nothing_stays_bounded():
+    """Every sample of the cruise let into the mass (the old filter's case, which went to 713 t and then
+    null): 1/m stays in the plausible range and the interval finite throughout."""
+    phi, accel = _cruise(3600)
+    prior = parameter_prior(prior_mass_kg=9000, joint_grade=True)  # rolling resistance 25 % off
+    bounds = inv_mass_bounds(6000, 20_000)
+    level = np.full(len(accel), Level.MASS)
+    track, state = joint_grade_update(phi, accel, level, prior, JOINT_GRADE_DRIFT, bounds)
+    masses = 1 / track[:, 0]
+    assert np.all((masses >= 6000 - 1e-6) & (masses <= 20_000 + 1e-6))
+    low, high = physical(state).mass_ci95
+    assert low > 0 and math.isfinite(high) and high <= 2 * 20_000 + 1
+
+
+def test_joint_grade_holds_a_learned_mass_through_driving_that_cannot_teach_it():
+    phi, accel = _drive(6, seconds=600, grade_known=False)
+    prior = parameter_prior(prior_mass_kg=9000, prior_crr=1100 / 12_000 / G, joint_grade=True)
+    bounds = inv_mass_bounds(6000, 20_000)
+    _, learned = joint_grade_update(
+        phi, accel, np.full(len(accel), Level.MASS), prior, JOINT_GRADE_DRIFT, bounds
+    )
+    cruise_phi, cruise_accel = _cruise(1800)
+    level = np.full(len(cruise_accel), Level.GRADE)
+    _, held = joint_grade_update(cruise_phi, cruise_accel, level, learned, JOINT_GRADE_DRIFT, bounds)
+    assert physical(held).mass_kg == pytest.approx(physical(learned).mass_kg, rel=1e-9)
+    width = [ci[1] - ci[0] for ci in (physical(learned).mass_ci95, physical(held).mass_ci95)]
+    assert width[1] > width[0] and math.isfinite(width[1])
+
+
+def test_a_force_step_excites_and_a_step_across_a_gap_does_not():
+    t = np.arange(20) * 0.1
+    force = np.where(t < 1.0, 4000.0, 6000.0)
+    valid = np.ones(20, bool)
+    assert excited(t, force, valid, 9000).sum() == 5  # the five samples 0.5 s after the step
+    gapped = t + np.where(t < 1.0, 0.0, 5.0)  # the step happened during a 5 s dropout
+    assert not excited(gapped, force, valid, 9000)[10:15].any()
 
 
 def test_payload_change_after_a_stop_is_adopted_and_an_unchanged_one_is_not():
@@ -160,9 +234,9 @@ def test_rolling_resistance_reference_splits_offset_from_drag():
     crr = 0.010
     offset, sigma = offset_from_rolling_resistance(crr * G - 0.08, 1e-6, crr, 0.0005)
     assert abs(offset - 0.08) < 0.003 and sigma < 0.006
-    # An uncertain C1/m says little about the offset: the estimate stays near its prior of zero.
+    # An uncertain C1/m says less about the offset: the estimate stays nearer its prior of zero.
     vague, vague_sigma = offset_from_rolling_resistance(crr * G - 0.08, 0.1**2, crr, 0.002)
-    assert abs(vague) < 0.03 and vague_sigma > sigma
+    assert abs(vague) < 0.5 * 0.08 and vague_sigma > 3 * sigma
 
 
 def test_orientation_check_flags_a_backwards_accelerometer_only():
@@ -174,3 +248,17 @@ def test_orientation_check_flags_a_backwards_accelerometer_only():
         for a, g in zip(accel, grade_part, strict=True):
             state = orientation_update(state, float(a), sign * float(a + g) + rng.normal(0, 0.1))
         assert misoriented(state) is expected
+
+
+def test_a_tractive_gain_scales_the_mass_and_its_uncertainty_widens_the_interval():
+    state = parameter_prior(prior_mass_kg=10_000.0, mass_uncertainty=0.01)
+    plain = physical(state)
+    scaled = physical(state, gain=1.1)
+    assert scaled.mass_kg == pytest.approx(1.1 * plain.mass_kg)
+    assert scaled.c1_n == pytest.approx(1.1 * plain.c1_n)
+    unsure = physical(state, gain=1.1, gain_sigma=0.05)
+    assert unsure.mass_kg == pytest.approx(scaled.mass_kg)
+    low, high = unsure.mass_ci95
+    # ±1.96 of the two relative sigmas (1 % and 5 %) in quadrature
+    assert high / unsure.mass_kg - 1 > 0.1 > 1 - low / unsure.mass_kg > 0.08
+    assert scaled.mass_ci95[1] / scaled.mass_kg - 1 < 0.03

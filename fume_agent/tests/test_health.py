@@ -336,9 +336,15 @@ def test_dtc_list_follows_each_ecus_dm1_by_frame_and_by_bam():
     cleared = [c for c in changes if not c.active]
     assert [(c.dtc.spn, c.dtc.fmi, c.dtc.since_s) for c in cleared] == [(110, 16, 2.0)]
     assert [(c.dtc.spn, c.active) for c in changes] == [(110, True), (100, True), (110, False)]
-    # A malformed DM1 (a truncated DTC) is counted, never raised, and the list stands.
-    decoder.feed(can.Message(timestamp=5.0, arbitration_id=frame_id(PGN_DM1, 0), data=bytes(8)[:2] + b"\x6e"))
-    assert tracker.counters["dm1_malformed"] == 1
+    # A DM1 of any length is read as far as it goes: a DTC cut off by the length is not available.
+    cut = encode_dm1(amber, [Dtc(100, 18, 2), Dtc(110, 16, 1)])[:9]
+    decoder.feed(can.Message(timestamp=5.0, arbitration_id=frame_id(PGN_DM1, 0), data=cut))
+    assert [(d.spn, d.fmi) for d in tracker.active.values()] == [(100, 18)]
+    # One that breaks the rules (a legacy conversion method) is counted, never raised, and the list stands.
+    legacy = bytearray(encode_dm1(amber, [Dtc(110, 16, 1)]))
+    legacy[5] |= 0x80
+    decoder.feed(can.Message(timestamp=6.0, arbitration_id=frame_id(PGN_DM1, 0), data=bytes(legacy)))
+    assert tracker.counters["dm1_malformed"] == 1 and tracker.counters.total() == 8
     assert len(tracker.active) == 1
 
 

@@ -172,3 +172,27 @@ def test_replay_uses_a_custom_installation_file(tmp_path):
         f"fume-agent: error: {bad}: tyre.wheels: 0 is outside 2..26"
     ]
     assert not (tmp_path / "refused.jsonl").exists()
+
+
+def test_the_health_settings_come_from_the_installation(tmp_path):
+    from fume_agent.health import HealthConfig
+
+    shipped_health = HealthConfig.of(load_installation("lmtv").agent_config())
+    assert (shipped_health.coolant_regulated_min_c, shipped_health.coolant_regulated_max_c) == (82.0, 96.0)
+    text = _shipped_text().replace("opens_c = { value = 82.0", "opens_c = { value = 80.5")
+    text = text.replace("idle_brake_pct = { value = 5.2", "idle_brake_pct = { value = 12.0")
+    path = tmp_path / "my_lmtv.toml"
+    path.write_text(text, encoding="utf-8")
+    health = HealthConfig.of(load_installation(path).agent_config())
+    assert health.coolant_regulated_min_c == 80.5 and health.idle_brake_pct == 12.0
+    below = text.replace("engages_c = { value = 95.0, low = 93.0", "engages_c = { value = 76.0, low = 70.0")
+    path.write_text(below, encoding="utf-8")
+    with pytest.raises(InputError, match=r"health.fan_engages_c: is not above thermostat_opens_c"):
+        load_installation(path)
+
+
+def test_an_engine_make_longer_than_component_identification_allows_is_refused(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text(_shipped_text().replace('make = "CAT"', 'make = "Caterpillar"'), encoding="utf-8")
+    with pytest.raises(InputError, match=r"engine.make: 'Caterpillar' is longer than CI's 5-character make"):
+        load_installation(path)

@@ -38,7 +38,7 @@ from emulator.vehicles import load_vehicle
 from fume_hil import atomic
 from fume_hil.streams import Sample, read_jsonl
 from tools.benchmarks import run_cases
-from tools.processes import record_afap, replay_offline
+from tools.processes import prior_mass_args, record_afap, replay_offline
 from tools.scoring import (
     by_name,
     convergence_time,
@@ -103,12 +103,15 @@ def matrix_case(
     folder: str,
     without_accelerometer: bool = True,
     world: World = World(),
+    prior_off: float | None = None,
 ) -> dict[str, float | str]:
-    """Record one case and replay it (and, with ``without_accelerometer``, once more ignoring VDC2)."""
+    """Record one case and replay it (and, with ``without_accelerometer``, once more ignoring VDC2), the
+    prior mass ``prior_off`` (a share, either sign) from the truth, or the installation's if None."""
     payload = round(share * load_vehicle(vehicle).payload_max_kg)
     stem = Path(folder) / f"{vehicle}-{cycle.replace(':', '')}-{payload}-{seed}"
     log, truth = _record(stem, vehicle, cycle, payload, seed, world)
-    estimates = _replay(log, vehicle, stem.with_suffix(".estimates.jsonl"), world)
+    prior = [] if prior_off is None else prior_mass_args(vehicle, payload, prior_off)
+    estimates = _replay(log, vehicle, stem.with_suffix(".estimates.jsonl"), world, *prior)
     result: dict[str, float | str] = {"case": f"{vehicle} {cycle} {payload} kg s{seed}"}
     marks = mass_error_at_excitation(truth, estimates, EXCITATION_MARKS_S)
     for mark, error in zip(EXCITATION_MARKS_S, marks, strict=True):
@@ -123,7 +126,7 @@ def matrix_case(
     result["g m/s²"] = estimates["g_mps2"][-1].value
     result["excitation s"] = estimates["valid_excitation_s"][-1].value
     if without_accelerometer:
-        joint = _replay(log, vehicle, stem.with_suffix(".joint.jsonl"), world, "--no-accelerometer")
+        joint = _replay(log, vehicle, stem.with_suffix(".joint.jsonl"), world, "--no-accelerometer", *prior)
         result["no-acc mass@120s %"] = mass_error_at_excitation(truth, joint, (120,))[0]
         result["no-acc grade RMS %"] = grade_rms_pct(truth, joint)
     return result
@@ -152,15 +155,17 @@ def payload_case(
 
 
 def offset_case(
-    vehicle: str, offset_mps2: float, folder: str, world: World = World()
+    vehicle: str, offset_mps2: float, folder: str, world: World = World(), prior_off: float | None = None
 ) -> dict[str, float | str]:
-    """An accelerometer reading ``offset_mps2`` high from the start, on the VECTO regional cycle."""
+    """An accelerometer reading ``offset_mps2`` high from the start, on the VECTO regional cycle, the prior
+    mass ``prior_off`` from the truth (None: the installation's)."""
     stem = Path(folder) / f"{vehicle}-offset-{offset_mps2:g}"
     scenario = stem.with_suffix(".scenario.toml")
     scenario.write_text(f'[[events]]\nkind = "accel_offset"\nat_s = 0\noffset_mps2 = {offset_mps2}\n')
     payload = round(0.5 * load_vehicle(vehicle).payload_max_kg)
     log, truth = _record(stem, vehicle, PAYLOAD_CYCLE, payload, 1, world, "--scenario", str(scenario))
-    estimates = _replay(log, vehicle, stem.with_suffix(".estimates.jsonl"), world)
+    prior = [] if prior_off is None else prior_mass_args(vehicle, payload, prior_off)
+    estimates = _replay(log, vehicle, stem.with_suffix(".estimates.jsonl"), world, *prior)
     network = load_bus_profile(world.bus_profile or load_vehicle(vehicle).bus_profile)
     reference = "inclinometer" if "SSI" in network.messages else "tyre C_rr"
     return {

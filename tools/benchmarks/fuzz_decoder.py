@@ -89,8 +89,8 @@ MUTATIONS: dict[str, Mutation] = {
     "time_backwards": lambda rng, f: [_copy(f, timestamp=f.timestamp - rng.uniform(0.0, 100.0))],
     "duplicate": lambda rng, f: [f, f],
     "random_transport": _random_tp,
-    # Claims from the upper addresses only: a claim contest silences an address for good, and the
-    # fuzz should keep reaching the groups of the recorded ECUs.
+    # Claims from the upper addresses only: the fuzz should keep reaching the recorded ECUs' groups as
+    # their own NAMEs' (a lower NAME taking 0x00 would make them another node's).
     "random_claim": lambda rng, f: [
         _copy(
             f,
@@ -118,7 +118,7 @@ def _seeds(seeds: list[can.Message], count: int) -> Iterator[can.Message]:
 
 
 def _by_reason(counts: Counter[str]) -> Counter[str]:
-    """Spoofed groups and contested addresses summed over their source addresses."""
+    """Counters that name a source address, summed over the addresses."""
     summed: Counter[str] = Counter()
     for reason, count in counts.items():
         summed[re.sub(r"_(from_)?0x[0-9a-f]{2}$", "", reason)] += count
@@ -213,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:
         f"\nfuzzed {fed:,} frames in {fuzz_s:.1f} s CPU = {fed / fuzz_s:,.0f} frames/s "
         f"({fed / fuzz_s / (args.frames / baseline_s):.2f} x the intact baseline, "
         f"{args.frames / baseline_s:,.0f} frames/s); exceptions escaped {sum(escaped.values())}; "
-        f"malformed {decoder.malformed():,}, suspicious {decoder.suspicious():,}, unaccounted "
+        f"malformed {decoder.malformed():,}, security reports {len(chain.security.reports):,}, unaccounted "
         f"{decoder.unaccounted()}; most BAM sessions open {most_sessions} (cap {MAX_BAM_SESSIONS}); "
         f"RSS {warm_rss:.1f} MB after warm-up, {end_rss:.1f} MB at the end ({100 * growth:+.1f} %)"
     )
