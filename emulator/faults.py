@@ -15,10 +15,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from emulator.scenarios import KINDS, Event, Scenario
+from emulator.scenarios import KINDS, STOPPED_MPS, Event, Scenario
 from emulator.sensors import SensorFault
-
-STOPPED_MPS = 0.05  # payload_change: the truck counts as standing still below this speed
 
 
 @dataclass

@@ -101,11 +101,16 @@ def from_json(body: Any, vehicle: str, where: str) -> Checkpoint:
             )
             filters[kind] = (state, finite_array(entry["drift"], (5,)), int(entry["changes"]))
         field = "filters"
-        if filters and set(filters) != set(FILTER_KINDS):
-            raise ValueError(f"expected one of each of {', '.join(FILTER_KINDS)}")
+        # Without an accelerometer the Kalman filter runs alone (estimators/joint_grade.py).
+        if filters and set(filters) not in (set(FILTER_KINDS), {"kalman"}):
+            raise ValueError(f"expected one of each of {', '.join(FILTER_KINDS)}, or kalman alone")
         field = "state"
         joint_grade = body["joint_grade"]
-        if joint_grade not in (True, False, None) or (joint_grade is None) != (not filters):
+        if (
+            joint_grade not in (True, False, None)
+            or (joint_grade is None) != (not filters)
+            or (joint_grade is False and set(filters) != set(FILTER_KINDS))
+        ):
             raise ValueError("joint_grade and filters disagree")
         torque = body["reference_torque_nm"]
         pipeline = LearnedState(

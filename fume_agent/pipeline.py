@@ -20,13 +20,21 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from fume_agent.decoder import Decoded
-from fume_agent.estimators.grade import SMOOTHING_LAG_S, grade_filter_init, grade_filter_update
+from fume_agent.estimators.grade import (
+    SMOOTHING_LAG_S,
+    grade_filter_init,
+    grade_filter_update,
+    grade_trend_init,
+    grade_trend_update,
+)
 from fume_agent.estimators.joint_grade import (
-    EXCITATION_LAG_SAMPLES,
     JOINT_GRADE_DRIFT,
+    STEP_LAG_SAMPLES,
+    JointSamples,
     Level,
-    excited,
+    force_steps,
     inv_mass_bounds,
+    step_variance,
 )
 from fume_agent.estimators.mass import (
     ParameterState,
@@ -72,6 +80,23 @@ INCLINOMETER_MIN_S = 10.0  # of pitch comparisons before the inclinometer's offs
 # bridges only short dropouts; what the filters have learned is kept. Longer than a loaded machine's
 # hiccups, which TVR bridges well enough.
 OUTAGE_S = 3.0
+# The published grade's filter (estimators/grade.py, grade_trend_update): how fast the grade's rate of
+# change may wander, and the lag left. At 0.03 m/s³ per √s, scored against the road at the time it is
+# published, RMS error is 0.24-0.35 % grade on VECTO regional and 0.29-0.40 % on a tactical course
+# (two-state filter read as it runs: 0.27-0.31 and 0.48-0.51; read a second late as the mass filter
+# reads it, 0.34-0.35 and 0.70-0.72).
+LIVE_GRADE_RATE = 0.03
+LIVE_GRADE_LAG_S = 0.2
+# Without an accelerometer, an open torque converter turning its turbine at least this share of the
+# engine's speed is past its coupling point (torque ratio 1; converters couple at 0.85-0.9 [U]): the wheel
+# force is then known from the turbine's speed, and the grade can be learned there too.
+CONVERTER_COUPLED_SPEED_RATIO = 0.9
+# How far back the joint filter's grade track tells how fast the road's grade changes, for the force
+# steps' noise (samples: 30 s).
+GRADE_CHANGE_WINDOW = 300
+# The speed derivative's first seconds after the signal chain (re)starts are its window's edge: a force
+# step there (the EPA 65 mph cycle begins at speed) put the LMTV's mass on its lower bound.
+STEP_SETTLE_S = 5.0
 # Floors under a calibration's sigmas (see Pipeline.calibration) [U].
 MIN_GAIN_SIGMA = 0.01
 MIN_CRR_SIGMA = 0.0005
@@ -102,10 +127,14 @@ class Pipeline(ResumedEngineConstants):
         self._tvr = tvr_window_init()
         self._grade_input: list[tuple[float, float, bool]] = []  # (t, value, is_speed), in arrival order
         self._grade_filter = grade_filter_init()
+        self._live_grade_filter = grade_trend_init()
+        self._grade_published_from = math.inf  # until the filters start
         self._filters: dict[FilterKind, PayloadAwareFilter] = {}
         self.joint_grade: bool | None = None  # decided once the first speed samples are in
-        # The last (t, force, valid) rows of the joint filter's batch: a force step may span two batches.
-        self._excitation_tail: list[tuple[float, float, bool]] = []
+        # The last (t, φ, a, force known) rows of the joint filter's batch: a force step may span two.
+        self._step_tail: list[tuple[float, np.ndarray, float, bool]] = []
+        self._recent_w: list[float] = []  # the joint filter's g·sin α over the last GRADE_CHANGE_WINDOW
+        self._signals_from = math.inf  # the first wheel-speed sample since the signal chain (re)started
         self._stopped_since: float | None = None
         self._resumed = False  # publish what was resumed from at the first group heard
         self.outages = 0
@@ -160,6 +189,7 @@ class Pipeline(ResumedEngineConstants):
         if t - self._newest_speed_t > OUTAGE_S and self._newest_speed_t > -math.inf:
             self._restart_signals()
         self._newest_speed_t = t
+        self._signals_from = min(self._signals_from, t)
         self._speed_t.append(t)
         self._speed_v.append(speed / 3.6)
         self._grade_input.append((t, speed / 3.6, True))
@@ -190,7 +220,9 @@ class Pipeline(ResumedEngineConstants):
         self._speed_t.clear()
         self._speed_v.clear()
         self._tvr = tvr_window_init()
+        self._signals_from = math.inf
         self._grade_filter = grade_filter_init()
+        self._live_grade_filter = grade_trend_init()
         self._stopped_since = None
         self.outages += 1
 
@@ -206,6 +238,8 @@ class Pipeline(ResumedEngineConstants):
 
     def _start_filters(self, joint_grade: bool) -> None:
         self.joint_grade = joint_grade
+        # The grade of the samples waiting for this decision was never there to publish when they came.
+        self._grade_published_from = self.newest_frame_time
         gain, _ = self._gain()
         known = self.config.calibration_mass_kg
         prior = parameter_prior(
@@ -234,15 +268,20 @@ class Pipeline(ResumedEngineConstants):
             t_out, grade, sigma, self._grade_filter = grade_filter_update(
                 t_in, value, is_speed, self._grade_filter
             )
-            live = []
-            for ti, gi, si, speed in zip(
-                t_out.tolist(), grade.tolist(), sigma.tolist(), is_speed, strict=True
-            ):
+            for ti, gi, si in zip(t_out.tolist(), grade.tolist(), sigma.tolist(), strict=True):
                 if math.isfinite(gi):
                     self.grade.append(ti, gi)
                     self.grade_sigma.append(ti, si)
-                    if speed:
-                        live.append((ti, gi, si))
+            t_out, grade, sigma, self._live_grade_filter = grade_trend_update(
+                t_in, value, is_speed, self._live_grade_filter, LIVE_GRADE_RATE
+            )
+            live = [
+                (ti, gi, si)
+                for ti, gi, si, speed in zip(
+                    t_out.tolist(), grade.tolist(), sigma.tolist(), is_speed, strict=True
+                )
+                if speed and math.isfinite(gi)
+            ]
             self._emit_live_grade(live)
         self._grade_input.clear()
         t_out, a_out, s_out, self._tvr = tvr_window_update(
@@ -318,7 +357,12 @@ class Pipeline(ResumedEngineConstants):
         t, accel, speed, grade, force, valid = (np.array(column) for column in zip(*rows, strict=True))
         phi = regressor(np.nan_to_num(force), speed, None if self.joint_grade else np.sin(np.arctan(grade)))
         if self.joint_grade:
-            tracks = self._update_filters(phi, accel, valid, self._joint_levels(t, speed, force, valid))
+            force, coupled = self._coupled_force(t, speed, force)
+            phi = regressor(np.nan_to_num(force), speed, None)
+            joint = self._joint_samples(t, speed, force, valid, phi, accel, coupled)
+            tracks = self._update_filters(phi, accel, valid, joint)
+            self._recent_w += tracks[self.primary_filter][:, 4].tolist()
+            del self._recent_w[:-GRADE_CHANGE_WINDOW]
             estimate = self._physical(self._filters[self.primary_filter].state)
             offset, offset_sigma = 0.0, 0.0
             grade, grade_sigma = self._joint_grade(tracks[self.primary_filter][:, 4], estimate)
@@ -343,12 +387,13 @@ class Pipeline(ResumedEngineConstants):
             self._start_filters(joint_grade=True)
 
     def _emit_live_grade(self, live: list[tuple[float, float, float]]) -> None:
-        """The accelerometer's grade at each wheel-speed sample as the grade filter has it then, less the
-        mounting offset it cannot tell from road (known from the mass filters as they are).
+        """The accelerometer's grade at each wheel-speed sample as the grade-trend filter has it then,
+        less the mounting offset it cannot tell from road (known from the mass filters as they are).
 
-        This is what a live user can have at that instant (t_sim: no later frame went into it). It lags
-        the road by the filter's time constant, SMOOTHING_LAG_S (t_ref), where the value read a second
-        later, which the mass filter uses, would lag it by the speed derivative's 1.5 s on top."""
+        This is what a live user can have at that instant (t_sim: no later frame went into it); it lags
+        the road by LIVE_GRADE_LAG_S (t_ref). The mass filter reads its own grade a second later, and the
+        speed derivative is 1.5 s late already: published that way, the grade would be 2.5 s late."""
+        live = [sample for sample in live if sample[0] >= self._grade_published_from]
         if not live or not self._filters:
             return
         offset, offset_sigma = self._accelerometer_offset(
@@ -359,37 +404,55 @@ class Pipeline(ResumedEngineConstants):
             sigma = math.hypot(si, offset_sigma / G)
             self.emit(
                 Estimate(
-                    "grade", grade, ti, ti - SMOOTHING_LAG_S, (grade - 1.96 * sigma, grade + 1.96 * sigma)
+                    "grade", grade, ti, ti - LIVE_GRADE_LAG_S, (grade - 1.96 * sigma, grade + 1.96 * sigma)
                 )
             )
 
     def _update_filters(
-        self, phi: np.ndarray, accel: np.ndarray, valid: np.ndarray, levels: np.ndarray | None = None
+        self, phi: np.ndarray, accel: np.ndarray, valid: np.ndarray, joint: JointSamples | None = None
     ) -> dict[str, np.ndarray]:
         self.samples += len(accel)
         self.accepted += int(valid.sum())
-        joint = None if levels is None else (levels, self._inv_mass_bounds())
         return {kind: f.update(phi, accel, valid.astype(bool), joint) for kind, f in self._filters.items()}
 
-    def _joint_levels(
-        self, t: np.ndarray, speed: np.ndarray, force: np.ndarray, valid: np.ndarray
-    ) -> np.ndarray:
+    def _joint_samples(
+        self,
+        t: np.ndarray,
+        speed: np.ndarray,
+        force: np.ndarray,
+        valid: np.ndarray,
+        phi: np.ndarray,
+        accel: np.ndarray,
+        coupled: np.ndarray,
+    ) -> JointSamples:
         """What each sample may teach the joint filter (estimators/joint_grade.py): the grade wherever the
-        wheel force is known, the road load where the sample is valid, the mass at a force step."""
-        rows = list(zip(t.tolist(), np.nan_to_num(force).tolist(), valid.astype(bool).tolist(), strict=True))
-        history = self._excitation_tail + rows
-        steps = excited(*zip(*history, strict=True), self.config.prior_mass_kg)[len(self._excitation_tail) :]
-        self._excitation_tail = history[-EXCITATION_LAG_SAMPLES:]
+        wheel force is known (locked, or an open converter past its coupling point), the road load where
+        the sample is valid, the mass at a force step."""
         known = np.array(
             [
-                math.isfinite(fi) and vi > MIN_SPEED_MPS and self._wheel_force_known(ti, vi)
-                for ti, vi, fi in zip(t.tolist(), speed.tolist(), force.tolist(), strict=True)
+                math.isfinite(fi)
+                and vi > MIN_SPEED_MPS
+                and ti >= self._signals_from + STEP_SETTLE_S
+                and (ci or self._wheel_force_known(ti, vi))
+                for ti, vi, fi, ci in zip(
+                    t.tolist(), speed.tolist(), force.tolist(), coupled.tolist(), strict=True
+                )
             ],
             bool,
         )
+        history = self._step_tail + list(zip(t.tolist(), phi, accel.tolist(), known.tolist(), strict=True))
+        h_t, h_phi, h_accel, h_known = zip(*history, strict=True)
+        step_phi, step_accel = force_steps(h_t, np.array(h_phi), h_accel, h_known, self.config.prior_mass_kg)
+        carried = len(self._step_tail)
+        self._step_tail = history[-STEP_LAG_SAMPLES:]
         levels = np.where(known, Level.GRADE, Level.NONE)
         levels = np.where(valid.astype(bool), Level.ROAD_LOAD, levels)
-        return np.where(steps, Level.MASS, levels)
+        w = np.asarray(self._recent_w)
+        change = w[STEP_LAG_SAMPLES:] - w[:-STEP_LAG_SAMPLES] if w.size > STEP_LAG_SAMPLES else np.zeros(1)
+        step_var = step_variance(math.sqrt(float(np.mean(change * change))))
+        return JointSamples(
+            levels, self._inv_mass_bounds(), step_phi[carried:], step_accel[carried:], step_var
+        )
 
     def _wheel_force_known(self, t: float, speed: float) -> bool:
         """No brake, shift or open converter near t, and not in a gear so low that the engine's inertia
@@ -400,6 +463,35 @@ class Pipeline(ResumedEngineConstants):
             and not self.state.shifting.any_above(t - SETTLE_S, t + GUARD_S, 0.5)
             and not self.state.unlocked.any_above(t - SETTLE_S, t + GUARD_S, 0.5)
         )
+
+    def _coupled_force(
+        self, t: np.ndarray, speed: np.ndarray, force: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The wheel force where the converter is open but coupled (torque ratio 1, see
+        CONVERTER_COUPLED_SPEED_RATIO), not braking or shifting: the engine's torque, less what spins up
+        its own inertia, at the turbine's speed. Returns the forces and where they were replaced."""
+        force = force.copy()
+        coupled = np.zeros(force.shape, bool)
+        for i, (ti, vi) in enumerate(zip(t.tolist(), speed.tolist(), strict=True)):
+            if (
+                vi <= MIN_SPEED_MPS
+                or self.reference_torque_nm is None
+                or not self.state.unlocked.any_above(ti - SETTLE_S, ti + GUARD_S, 0.5)
+                or self.state.braking.any_above(ti - GUARD_S, ti + GUARD_S, 0.5)
+                or self.state.shifting.any_above(ti - SETTLE_S, ti + GUARD_S, 0.5)
+            ):
+                continue
+            pct = self.state.torque_pct.mean(ti - 0.05, ti + 0.05)
+            rpm = self.state.engine_rpm.mean(ti - 0.05, ti + 0.05)
+            turbine = self.state.turbine_rpm.mean(ti - 0.05, ti + 0.05)
+            before, after = self.state.engine_rpm.at(ti - 0.2), self.state.engine_rpm.at(ti + 0.2)
+            if None in (pct, rpm, turbine, before, after) or turbine < CONVERTER_COUPLED_SPEED_RATIO * rpm:
+                continue
+            spin_up = self.engine_inertia_kgm2 * (after - before) / 0.4 * (2 * math.pi / 60)
+            torque = (pct - self.friction.at(rpm)) / 100.0 * self.reference_torque_nm - spin_up
+            force[i] = torque * turbine * (2 * math.pi / 60) / vi * self.config.driveline_efficiency
+            coupled[i] = True
+        return force, coupled
 
     def _inv_mass_bounds(self) -> tuple[float, float]:
         """The joint filter's bounds on k/m, from the installation's plausible mass range."""
@@ -585,6 +677,7 @@ class Pipeline(ResumedEngineConstants):
             self.config = replace(self.config, calibration=learned.calibration)
             self._use_calibrated_tyres()
         self._resumed = bool(self._filters)
+        self._grade_published_from = -math.inf  # the filters are running: every grade is published
 
     def _publish_learned(self, t: float) -> None:
         """The resumed mass and resistance, before the signal chain has produced its first sample."""
@@ -604,7 +697,7 @@ WANTED_GROUPS: dict[str, tuple[str, ...]] = {
     "EEC1": ("ActualEnginePctTorque", "ActualEnginePctTorqueFrac", "EngineSpeed"),
     "EEC3": ("NominalFrictionPctTorque",),
     "EC1": ("EngineReferenceTorque", "EngineMomentOfInertia"),
-    "ETC1": ("TransShiftInProcess", "TorqueConverterLockupEngaged"),
+    "ETC1": ("TransShiftInProcess", "TorqueConverterLockupEngaged", "TransInputShaftSpeed"),
     "EBC1": ("BrakePedalPosition", "EBSBrakeSwitch"),
     "VDC2": ("LongitudinalAcceleration",),
     "CCVS1": ("BrakeSwitch", "WheelBasedVehicleSpeed"),

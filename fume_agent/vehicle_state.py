@@ -35,6 +35,7 @@ class VehicleState:
         # Flags read sample-and-hold, as histories of changes; a state not reported counts as set.
         self.shifting = History()
         self.unlocked = History()  # torque converter not locked up
+        self.turbine_rpm = History()  # ETC1 input shaft speed: the converter's turbine
         self.braking = History()  # EBC1's switch or pedal, or CCVS1's brake switch
         self.specific_force = History()  # VDC2 longitudinal acceleration, m/s²
         self.pitch_deg = History()  # SSI pitch, where the sensor says it may be trusted
@@ -95,6 +96,9 @@ class VehicleState:
         self.shifting.append_change(t, 1.0 if shifting is None else shifting)
         lockup = v["TorqueConverterLockupEngaged"]
         self.unlocked.append_change(t, 1.0 if lockup is None else 1.0 - lockup)
+        turbine = v.get("TransInputShaftSpeed")
+        if turbine is not None:
+            self.turbine_rpm.append(t, turbine)
 
     def _etc2(self, t: float, v: dict[str, float | None]) -> None:
         gear = v["TransCurrentGear"]

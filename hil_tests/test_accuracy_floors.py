@@ -13,15 +13,20 @@ from pathlib import Path
 
 import pytest
 
-from tools.benchmarks.accuracy import World, matrix_case, offset_case, payload_case
+from tools.benchmarks.accuracy import World, matrix_case, offset_case
 from tools.benchmarks.accuracy_matrix import MARK_S, calibration_case, drive_case
+from tools.benchmarks.payload_reacquisition import TEST_ROUTE, drop_case, unit_calibration
 
 IDEAL = World("ideal")
 OLD_NETWORKS = {"class8": World("ideal", "class8")}  # with VDC2, as the floors were set
 MASS_FLOOR_PCT = 2.0  # by 120 s of valid excitation
 GRADE_FLOOR_PCT = 0.3  # RMS, percent grade
-REACQUIRE_FLOOR_S = 120.0  # of driving after a payload change, to within 5 %
+PUBLISHED_GRADE_FLOOR_PCT = 0.4  # issue 20: RMS against the truth at the time the estimate is published
 PRIOR_OFF_PCT = 15.0  # at least, in every case
+PRIOR_OFF = 0.20  # the payload test's prior, high: far from the first truth and further from the second
+# After the shipped payload_drop, typical calibrated LMTV (tools/benchmarks/payload_reacquisition.py):
+REACQUIRE_FLOOR_S = 60.0  # of driving from moving off, to within 5 % for good (measured 13.7 s)
+REACQUIRED_MASS_FLOOR_PCT = 5.0  # at the end (measured -3.2 %: the 2.5 % band is not held when empty)
 # Typical trucks, spec-sheet installations, one calibration drive (issue 20's floor for mass; measured on
 # these cases: see the report of issue 20). Grade is scored at publish time.
 CALIBRATED_MASS_FLOOR_PCT = 2.5  # at 300 s of valid excitation and at the end
@@ -66,12 +71,17 @@ def test_mass_and_grade_floors_in_the_ideal_world(tmp_path, vehicle, cycle, shar
     assert abs(figures["g m/s²"] - 9.81) < 0.2  # a well-mounted accelerometer is not flagged
 
 
-def test_mass_is_reacquired_after_unloading_at_a_stop(tmp_path):
-    figures = payload_case("lmtv", (0.9, 0.1), str(tmp_path), world=IDEAL)
+def test_mass_is_reacquired_after_the_shipped_unload(calibrated_units):
+    """The shipped payload_drop on a typical, calibrated LMTV: full, the prior 20 % high, unloaded at the
+    stop from 253 s with 1,400 s of route after it."""
+    calibration = unit_calibration(calibrated_units, "lmtv")
+    figures = drop_case("lmtv", TEST_ROUTE, 1, "typical", str(calibrated_units), calibration, PRIOR_OFF)
     print(figures)
-    assert figures["changes seen"] == 1
-    assert figures["5 % after s"] <= REACQUIRE_FLOOR_S
-    assert abs(figures["@120s %"]) <= MASS_FLOOR_PCT
+    assert abs(figures["prior %"]) >= PRIOR_OFF_PCT  # the prior was well off the first truth ...
+    assert abs(figures["before %"]) <= CALIBRATED_MASS_FLOOR_PCT  # ... and learned before the stop
+    assert figures["changes"] == 1
+    assert figures["5 % s"] <= REACQUIRE_FLOOR_S
+    assert abs(figures["final %"]) <= REACQUIRED_MASS_FLOOR_PCT
 
 
 def test_accelerometer_offset_is_estimated_from_the_inclinometer(tmp_path):

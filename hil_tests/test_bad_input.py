@@ -131,6 +131,7 @@ def cycle(id: str, content, *expect: str) -> Case:
 
 VEHICLE = _shipped("emulator.vehicles", "lmtv.toml")
 BUS = _shipped("bus_profiles", "lmtv.toml")
+RAW_GROUPS = BUS.count("[[raw]]")  # a [[raw]] appended to the shipped profile's comes after them
 SUITE = '[suite]\nname = "s"\n[criteria]\nlost_frames = 0\n[[cases]]\nvehicle = "lmtv"\ncycle = "epa_55mph"\n'
 SCENARIO_EVENT = '[[events]]\nkind = "payload_change"\nat_s = 10\npayload_kg = 100\n'
 MAPPING_PATH = Path(__file__).parents[1] / "emulator/tests/thirdparty/point_mass_truck.toml"
@@ -234,20 +235,20 @@ CASES = [
     bus_profile(
         "raw-not-hex",
         BUS + '\n[[raw]]\npgn = 0xFF48\necu = "engine"\nperiod_ms = 100\npriority = 6\ndata = "FF GG"\n',
-        "raw[0].data",
+        f"raw[{RAW_GROUPS}].data",
         "not hex",
     ),
     bus_profile(
         "raw-varying-past-data",
         BUS + '\n[[raw]]\npgn = 0xFF48\necu = "engine"\nperiod_ms = 100\npriority = 6\ndata = "FF 01"\n'
         "varying = [{ byte = 5, min = 0, max = 9 }]\n",
-        "raw[0].varying[0].byte",
+        f"raw[{RAW_GROUPS}].varying[0].byte",
         "outside the 2 data bytes",
     ),
     bus_profile(
         "request-no-pgns",
         BUS + '\n[[requests]]\necu = "engine"\nperiod_ms = 1000\ndestination = 0xFF\npgns = []\n',
-        "requests[1].pgns",  # after the profile's own request
+        f"requests[{BUS.count('[[requests]]')}].pgns",  # after the profile's own requests
     ),
     bus_profile(
         "length-past-dbc", BUS.replace("period_ms = 5000", "period_ms = 5000\nlength = 41"), "length", "41"

@@ -7,7 +7,7 @@ import pytest
 
 from fume_hil.errors import InputError
 from fume_hil.streams import read_jsonl
-from hil_tests.test_accuracy_floors import GRADE_FLOOR_PCT, MASS_FLOOR_PCT
+from hil_tests.test_accuracy_floors import MASS_FLOOR_PCT, PUBLISHED_GRADE_FLOOR_PCT
 from tools.lose_frames import lose_frames
 from tools.processes import prior_mass_args, record_afap, replay_offline
 from tools.scoring import by_name, grade_rms_pct, mass_error_at_excitation
@@ -31,12 +31,12 @@ def test_estimates_meet_the_floors_with_5_percent_of_frames_lost(tmp_path):
     replay_offline(lossy, "lmtv", "--estimates", str(estimates_path), *prior, timeout_s=600)
     truth, estimates = by_name(read_jsonl(truth_path)), by_name(read_jsonl(estimates_path))
     (mass_error_pct,) = mass_error_at_excitation(truth, estimates, (120,))
-    grade_pct = grade_rms_pct(truth, estimates)
+    grade_pct = grade_rms_pct(truth, estimates, at="t_sim")  # what a live user of it gets (measured 0.33 %)
     print(
         f"{read - kept} of {read} frames lost: mass@120s {mass_error_pct:+.2f} %, grade RMS {grade_pct:.3f} %"
     )
     assert abs(mass_error_pct) <= MASS_FLOOR_PCT
-    assert grade_pct <= GRADE_FLOOR_PCT
+    assert grade_pct <= PUBLISHED_GRADE_FLOOR_PCT
 
 
 @pytest.mark.parametrize(

@@ -179,6 +179,7 @@ def run(args: argparse.Namespace) -> int:
     if args.scenario:
         scenario = load_scenario(args.scenario)
         scenario.check(vehicle.payload_max_kg, bus_profile)
+        scenario = scenario.placed_on(cycle, min(args.duration or cycle.duration_s, cycle.duration_s))
     settings = RunSettings(
         vehicle,
         bus_profile,

@@ -14,15 +14,21 @@ from __future__ import annotations
 import math
 import re
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from bus_profiles import BusProfile, load_database
 from fume_hil.errors import InputError, read_text
 
+if TYPE_CHECKING:
+    from emulator.cycles import DriveCycle
+
 STOP_S = 3.0  # payload_change: how long the truck must stand still before the load changes
+STOPPED_MPS = 0.05  # below this the truck (or the cycle's trace) stands still
 G = 9.80665
 
 
@@ -108,6 +114,10 @@ class Event:
     at_m: float | None = None
     ramp_s: float = 0.0
     stop_s: float = STOP_S
+    min_stop_s: float = 0.0
+    """payload_change: only at a stop of the route's trace at least this long (from the trigger on)."""
+    drive_after_s: float = 0.0
+    """payload_change: only at a stop the route goes on from for at least this long."""
     groups: tuple[str, ...] = ()  # dropout: the parameter groups (bus profile message names)
     where: str = ""
     """Where the event was defined, ``<file>: events[<i>]``, for errors found when it meets a vehicle."""
@@ -143,6 +153,37 @@ class Scenario:
                 if group not in bus.messages:
                     raise InputError(f"{event.where}.groups", f"{bus.source} sends no group {group!r}")
 
+    def placed_on(self, cycle: DriveCycle, end_s: float) -> Scenario:
+        """The scenario with each payload change that asks for a long stop followed by driving
+        (``min_stop_s``, ``drive_after_s``) triggered at the start of that stop of ``cycle``'s trace, the
+        run ending at ``end_s``; InputError naming the event if the route has no such stop."""
+        stops = cycle_stops(cycle)
+        events = []
+        for event in self.events:
+            if event.kind == "payload_change" and (event.min_stop_s or event.drive_after_s):
+                event = replace(event, at_s=self._stop_for(event, cycle, stops, end_s), at_m=None)
+            events.append(event)
+        return replace(self, events=tuple(events))
+
+    @staticmethod
+    def _stop_for(event: Event, cycle: DriveCycle, stops: list[tuple[float, float]], end_s: float) -> float:
+        if event.at_s is not None:
+            trigger, said = event.at_s, f"{event.at_s:g} s"
+        else:
+            reached = np.flatnonzero(cycle.distance_m >= event.at_m)
+            trigger = float(cycle.time_s[reached[0]]) if reached.size else math.inf
+            said = f"{event.at_m:g} m"
+        for start, stop_end in stops:
+            start = max(start, trigger)
+            if stop_end - start >= event.min_stop_s and end_s - stop_end >= event.drive_after_s:
+                return start
+        listed = ", ".join(f"{a:.0f}-{b:.0f} s" for a, b in stops) or "none"
+        raise InputError(
+            f"{event.where}",
+            f"route {cycle.name!r} ({end_s:.0f} s) has no stop of at least {event.min_stop_s:g} s from "
+            f"{said} on with {event.drive_after_s:g} s of route after it (its stops: {listed})",
+        )
+
     def check_plant(self, parameters: frozenset[str]) -> None:
         """Every event that acts through a plant parameter needs a plant that has it."""
         for event in self.events:
@@ -156,6 +197,14 @@ class Scenario:
 
 _NAME = re.compile(r"[a-z][a-z0-9_]*")
 _COMMON = {"kind", "name", "at_s", "at_m", "ramp_s"}
+
+
+def cycle_stops(cycle: DriveCycle) -> list[tuple[float, float]]:
+    """(start, end) in s of every stretch where the cycle's speed trace stands still, in order."""
+    still = np.concatenate([[False], cycle.speed_mps < STOPPED_MPS, [False]])
+    edges = np.flatnonzero(np.diff(still.astype(np.int8)))
+    starts, ends = edges[::2], edges[1::2]
+    return [(float(cycle.time_s[a]), float(cycle.time_s[b - 1])) for a, b in zip(starts, ends, strict=True)]
 
 
 def builtin_scenarios() -> list[str]:
@@ -209,7 +258,9 @@ def _event(table: Any, where: str) -> Event:
     kind = KINDS.get(kind_name)
     if kind is None:
         raise InputError(f"{where}.kind", f"unknown kind {kind_name!r} (known: {', '.join(KINDS)})")
-    extra = {"payload_change": {"stop_s"}, "dropout": {"groups"}}.get(kind_name, set())
+    extra = {"payload_change": {"stop_s", "min_stop_s", "drive_after_s"}, "dropout": {"groups"}}.get(
+        kind_name, set()
+    )
     _known(table, _COMMON | {kind.field} | extra, where)
     name = _text(table.get("name", kind_name), f"{where}.name")
     if not _NAME.fullmatch(name):
@@ -237,6 +288,8 @@ def _event(table: Any, where: str) -> Event:
         at_m=at if triggers[0] == "at_m" else None,
         ramp_s=ramp_s,
         stop_s=_number(table.get("stop_s", STOP_S), f"{where}.stop_s", 0.0),
+        min_stop_s=_number(table.get("min_stop_s", 0.0), f"{where}.min_stop_s", 0.0),
+        drive_after_s=_number(table.get("drive_after_s", 0.0), f"{where}.drive_after_s", 0.0),
         groups=tuple(groups),
         where=where,
     )

@@ -11,8 +11,10 @@ import numpy as np
 import pytest
 
 from bus_profiles import load_bus_profile
-from emulator.scenarios import builtin_scenarios, load_scenario
+from emulator.cycles import load_cycle, parse_cycle
+from emulator.scenarios import builtin_scenarios, cycle_stops, load_scenario
 from fume_hil.errors import InputError
+from fume_hil.streams import read_jsonl
 
 GOOD = """
 [scenario]
@@ -138,3 +140,78 @@ def test_a_payload_change_needs_its_whole_stop_within_the_run(run_scenario) -> N
     assert {s.value for s in truth["mass_kg"]} == {7978.0}
     assert "fault/payload_change" not in truth
     assert summary.pending_events == ("payload_change (payload_change)",)
+
+
+# A 10 s stop at 38 s, a 30 s one at 83 s that 52 s of route follow, and a short one at the end.
+STOPS = _trace(
+    (0, 0), (3, 0), (18, 36), (28, 36), (38, 0), (48, 0), (63, 36), (73, 36), (83, 0), (113, 0), (128, 36),
+    (150, 36), (160, 0), (165, 0)
+)  # fmt: skip
+PLACED = GOOD.replace("at_s = 10", "at_s = 10\nmin_stop_s = 25\ndrive_after_s = 40")
+
+
+def test_a_payload_change_is_placed_at_a_long_stop_that_driving_follows(tmp_path: Path) -> None:
+    cycle = parse_cycle(STOPS, "stops.csv", "stops")
+    assert cycle_stops(cycle) == [(0.0, 3.0), (38.0, 48.0), (83.0, 113.0), (160.0, 165.0)]
+    (event,) = _load_text(tmp_path, PLACED).placed_on(cycle, cycle.duration_s).events
+    assert event.at_s == 83.0 and event.at_m is None
+    # From a trigger inside the stop, what is left of it must be long enough.
+    assert (
+        _load_text(tmp_path, PLACED.replace("at_s = 10", "at_s = 85")).placed_on(cycle, 165).events[0].at_s
+        == 85
+    )
+    # A distance trigger, and an event without the two fields, keep their trigger.
+    by_distance = _load_text(tmp_path, PLACED.replace("at_s = 10", "at_m = 100"))
+    assert by_distance.placed_on(cycle, 165).events[0].at_s == 83.0
+    plain = _load_text(tmp_path, GOOD)
+    assert plain.placed_on(cycle, 165) == plain
+
+
+@pytest.mark.parametrize(
+    ("change", "end_s"),
+    [(("drive_after_s = 40", "drive_after_s = 60"), 165.0), (("at_s = 10", "at_s = 95"), 165.0), ((), 150.0)],
+)
+def test_a_route_without_such_a_stop_is_refused_in_one_line(tmp_path: Path, change, end_s: float) -> None:
+    scenario = _load_text(tmp_path, PLACED.replace(*change) if change else PLACED)
+    with pytest.raises(InputError) as err:
+        scenario.placed_on(parse_cycle(STOPS, "stops.csv", "stops"), end_s)
+    message = str(err.value)
+    assert message.startswith(f"{tmp_path / 'scenario.toml'}: events[0]: route 'stops' ")
+    assert (
+        "no stop of at least 25 s" in message and "its stops: 0-3 s, 38-48 s, 83-113 s, 160-165 s" in message
+    )
+    assert "\n" not in message
+
+
+def test_the_shipped_payload_drop_unloads_where_driving_follows() -> None:
+    scenario = load_scenario("payload_drop")
+    for route, start in (("hhddt_transient", 138.0), ("vecto_regional", 253.0), ("tactical:3", 553.0)):
+        cycle = load_cycle(route)
+        (event,) = scenario.placed_on(cycle, cycle.duration_s).events
+        assert event.at_s == start, route
+    for route in ("epa_55mph", "hhddt_cruise"):  # no stop at all; the only one ends the route
+        cycle = load_cycle(route)
+        with pytest.raises(InputError, match=f"route '{route}'"):
+            scenario.placed_on(cycle, cycle.duration_s)
+
+
+def test_cli_unloads_at_the_placed_stop_and_refuses_a_route_without_one(tmp_path: Path) -> None:
+    cycle, scenario = tmp_path / "stops.csv", tmp_path / "placed.toml"
+    cycle.write_text(STOPS)
+    scenario.write_text(PLACED.replace("payload_kg = 500", "payload_kg = 0"))
+    truth = tmp_path / "truth.jsonl"
+    common = [sys.executable, "-m", "emulator.cli", "run", "--realism", "ideal", "--payload-kg", "2268"]
+    common += ["--afap", "--record", str(tmp_path / "x.blf"), "--no-zenoh", "--quiet"]
+    subprocess.run(
+        [*common, "--cycle", str(cycle), "--scenario", str(scenario), "--truth", str(truth)], check=True
+    )
+    fault = [s for s in read_jsonl(truth) if s.name == "fault/payload_change"]
+    assert 83.0 < fault[0].extra["onset_s"] < 90.0  # not at the 10 s stop from 38 s
+    result = subprocess.run(
+        [*common, "--cycle", "epa_55mph", "--scenario", "payload_drop"], capture_output=True, text=True
+    )
+    assert result.returncode == 2
+    (line,) = result.stderr.strip().splitlines()
+    assert line.startswith(
+        "fume-emulator: error: emulator/scenarios/payload_drop.toml: events[0]: route 'epa_55mph'"
+    )

@@ -6,7 +6,7 @@ import argparse
 import math
 import sys
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import replace
 from pathlib import Path
 
@@ -16,7 +16,7 @@ from fume_agent import calibration as calibration_file
 from fume_agent import checkpoint
 from fume_agent.chain import AgentChain
 from fume_agent.checkpoint import CheckpointWriter
-from fume_agent.identify import STATUS_VALUE, Check, IdentityListener, check, choose
+from fume_agent.identify import STATUS_VALUE, WINDOW_S, Check, IdentityListener, check, choose
 from fume_agent.installations import Installation, load_installation, shipped
 from fume_agent.outputs import AdviceSink, EstimateSink, HealthSink, SecuritySink
 from fume_agent.sources import SourceWatch
@@ -118,11 +118,40 @@ def identify_vehicle(
     if not given:
         args.vehicle = fitted.vehicle
     result = check(listener.identity, fitted)
+    _refuse_a_mismatch(args, fitted, result)
+    return frames, result
+
+
+def identify_alongside(
+    args: argparse.Namespace, frames: Iterable[can.Message | None], agent: AgentRun
+) -> Iterator[can.Message | None]:
+    """Live with the installation given: ``frames`` go to the agent from the first one while the bus is
+    heard beside them (waiting would delay every estimate of the first seconds); once the check is
+    settled, or its window over, it goes to the outputs, and a refused mismatch stops the run there."""
+    fitted = load_installation(args.installation or args.vehicle)
+    listener: IdentityListener | None = IdentityListener()
+    started, read = time.monotonic(), 0
+    for frame in frames:
+        yield frame
+        if listener is None:
+            continue
+        if frame is not None:
+            listener.feed(frame)
+        read += 1
+        heard = listener.identity
+        over = heard.heard_s >= WINDOW_S or time.monotonic() - started >= WINDOW_S
+        if over or ((frame is None or read % 64 == 0) and listener.settled([fitted])):
+            result = check(heard, fitted)
+            _refuse_a_mismatch(args, fitted, result)
+            agent.identified(result)
+            listener = None
+
+
+def _refuse_a_mismatch(args: argparse.Namespace, fitted: Installation, result: Check) -> None:
     if result.status == "mismatch" and args.identity_mismatch == "refuse":
         where = str(args.installation) if args.installation else f"--vehicle {fitted.vehicle}"
         reasons = "; ".join(result.reasons)
         raise InputError(where, f"not this truck: {reasons} (--identity-mismatch warn runs on)")
-    return frames, result
 
 
 class AgentRun:
@@ -199,6 +228,11 @@ class AgentRun:
             self.checkpoints = CheckpointWriter(args.checkpoint)
         self.identity = identity
         self._identity_pending = identity is not None
+
+    def identified(self, identity: Check) -> None:
+        """The check, heard beside the run (identify_alongside): published with the next frame."""
+        self.identity = identity
+        self._identity_pending = True
 
     @staticmethod
     def _calibration_settings(args: argparse.Namespace, fitted: Installation) -> dict[str, object]:

@@ -16,7 +16,7 @@ from typing import Literal
 
 import numpy as np
 
-from fume_agent.estimators.joint_grade import joint_grade_update
+from fume_agent.estimators.joint_grade import JointSamples, joint_grade_update
 from fume_agent.estimators.mass import (
     DEFAULT_DRIFT,
     ParameterState,
@@ -48,11 +48,11 @@ class PayloadAwareFilter:
         phi: np.ndarray,
         accel: np.ndarray,
         valid: np.ndarray,
-        joint: tuple[np.ndarray, tuple[float, float]] | None = None,
+        joint: JointSamples | None = None,
     ) -> np.ndarray:
         """Run samples through the filter (and a pending candidate); returns the filter's θ track.
 
-        ``joint``: grade estimated with mass (Kalman only), as each sample's level and 1/m's bounds
+        ``joint``: grade estimated with mass (Kalman only), what each sample may teach
         (estimators/joint_grade.py); ``valid`` then is not used."""
         track, self.state = self._step(phi, accel, valid, self.state, joint)
         if self.candidate is not None:
@@ -76,13 +76,12 @@ class PayloadAwareFilter:
         accel: np.ndarray,
         valid: np.ndarray,
         state: ParameterState,
-        joint: tuple[np.ndarray, tuple[float, float]] | None,
+        joint: JointSamples | None,
     ) -> tuple[np.ndarray, ParameterState]:
         if joint is not None:
             if self.kind != "kalman":
                 raise ValueError("only the Kalman filter can follow a joint grade")
-            level, bounds = joint
-            return joint_grade_update(phi, accel, level, state, self.drift, bounds)
+            return joint_grade_update(phi, accel, joint, state, self.drift)
         if self.kind == "kalman":
             return kalman_update(phi, accel, valid, state, self.drift)
         return rls_update(phi, accel, valid, state)

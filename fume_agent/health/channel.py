@@ -18,6 +18,16 @@ and elsewhere the error differs by the parameters' errors times the change in th
 sensitivity to them: a mass 1 % heavy calibrated on a long climb reads as a torque surplus on the
 flat. Each sample then comes with its sensitivities; the block's variance adds
 Σ (σ_j · (s_j − s_j at calibration))², so blocks far from where the channel calibrated weigh less.
+
+Where the healthy level is a floor plus loads that switch on and off unannounced (the accessories an
+idling engine drives: the air compressor loads after the brakes have used air, the A/C and the fan
+cycle; none of them on every bus), the healthy mean is a range too, but one whose width only the
+truck can tell. It is learned from the level's changes within one stretch of operation (a stop,
+which the owner marks with :meth:`Channel.new_segment`): inside a stop wear cannot change, so the
+spread of a stop's block levels is accessories switching, and the widest seen is the range's width.
+The CUSUM then measures from the range's top, as for a band's edge; so that the switching does not
+count as spread either, such a channel calibrates on the median block and on the spread between
+successive blocks, which one switch moves only once.
 """
 
 from __future__ import annotations
@@ -48,6 +58,8 @@ class ChannelSpec:
     calibration_blocks: int = 12
     # The shift, in block standard deviations, the CUSUM is tuned to find fastest: k is half of it.
     design_shift: float = 1.0
+    # The healthy level is a floor plus switching loads, their range learned within segments (see above).
+    switching_loads: bool = False
 
     @property
     def cusum_k(self) -> float:
@@ -75,6 +87,7 @@ class Calibration:
     blocks: tuple[Block, ...]  # the calibration's own, while calibrating
     raised: int
     monitored: int
+    switching_span: float = 0.0  # the widest spread of levels seen within one segment
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -85,6 +98,7 @@ class Calibration:
             "blocks": [[b.start, b.end, b.mean, optional_list(b.sensitivity)] for b in self.blocks],
             "raised": self.raised,
             "monitored": self.monitored,
+            "switching_span": self.switching_span,
         }
 
     @classmethod
@@ -107,6 +121,7 @@ class Calibration:
             blocks,
             int(body["raised"]),
             int(body["monitored"]),
+            finite_number(body.get("switching_span", 0.0)),  # absent from checkpoints before issue 20
         )
 
 
@@ -161,6 +176,8 @@ class Channel:
         self.sigma: float | None = None
         self._state = CusumState()
         self._starts: list[float] = []  # each monitored block's first sample time, for onsets
+        self.switching_span = 0.0
+        self._segment: tuple[float, float] | None = None  # the current segment's lowest and highest block
         self.alarm = False
         self.raised = 0
         self.blocks = 0
@@ -178,6 +195,10 @@ class Channel:
     def calibrating(self) -> bool:
         return self.mean is None
 
+    def new_segment(self) -> None:
+        """The stretch of operation the next samples come from is not the last one's (a new stop)."""
+        self._segment = None
+
     def add(self, t: float, value: float, weight_s: float, sensitivity: np.ndarray | None = None) -> None:
         """One residual sample worth ``weight_s`` seconds of qualifying operation, with its sensitivity to
         each model parameter (residual units per parameter unit) where the model has uncertain ones."""
@@ -194,6 +215,7 @@ class Channel:
             tuple(self._calibration) if self.mean is None else (),
             self.raised,
             self.blocks,
+            self.switching_span,
         )
 
     def resume(self, calibration: Calibration) -> None:
@@ -204,6 +226,7 @@ class Channel:
         self.parameter_sigma = calibration.parameter_sigma
         self._calibration = list(calibration.blocks)
         self.raised, self.blocks = calibration.raised, calibration.monitored
+        self.switching_span = calibration.switching_span
 
     def recalibrate(self, samples: list[tuple[float, float, float, np.ndarray | None]]) -> None:
         """The residual's model moved (a better-learned reference, taken while nothing was suspected):
@@ -224,6 +247,7 @@ class Channel:
         self.mean = self.sigma = None
         self._state = CusumState()
         self._starts.clear()
+        self._segment = None  # the switching span is the engine's, and stays
 
     def _calibrate(self, blocks: list[Block]) -> None:
         spec = self.spec
@@ -233,13 +257,26 @@ class Channel:
             np.mean(sensitivities, axis=0) if len(sensitivities) == len(blocks) else None
         )
         level = float(values.mean())
+        spread = float(values.std(ddof=1))
+        if spec.switching_loads:
+            # A switch inside the calibration moves the mean and the spread, not the median or most
+            # successive differences: |d| of two N(0, σ²) blocks has median 0.954 σ.
+            level = float(np.median(values))
+            spread = float(np.median(np.abs(np.diff(values)))) / 0.954
         if self.healthy_edge is not None:
             level = spec.direction * max(spec.direction * level, spec.direction * self.healthy_edge)
         self.mean = level
-        self.sigma = max(float(values.std(ddof=1)), spec.sigma_floor)
+        self.sigma = max(spread, spec.sigma_floor)
+
+    def _learn_switching(self, level: float) -> None:
+        low, high = (level, level) if self._segment is None else self._segment
+        self._segment = (min(low, level), max(high, level))
+        self.switching_span = max(self.switching_span, self._segment[1] - self._segment[0])
 
     def _on_block(self, block: Block) -> None:
         spec = self.spec
+        if spec.switching_loads:
+            self._learn_switching(block.mean)
         if self.mean is None:
             self._calibration.append(block)
             if len(self._calibration) >= spec.calibration_blocks:
@@ -252,7 +289,9 @@ class Channel:
                 )
             return
         assert self.sigma is not None
-        z = spec.direction * (block.mean - self.mean) / self._block_sigma(block.sensitivity)
+        # from the top of the switching range, in the fault's direction
+        reference = self.mean + spec.direction * self.switching_span
+        z = spec.direction * (block.mean - reference) / self._block_sigma(block.sensitivity)
         self.blocks += 1
         self._starts.append(block.start)
         end = block.end

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import copy
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -59,7 +60,11 @@ HORIZON_S = 7200.0  # the stated test horizon: two hours of driving
 FALSE_ALARM_MARGIN = 10.0  # ... and an in-control run length ten times that, all channels together
 
 CHANNELS = (
-    ChannelSpec("engine_friction", +1, block_s=5.0, unit="% ref torque", sigma_floor=0.1),
+    # At idle the engine drives accessories that switch unannounced (air compressor, A/C, fan): about 1 %
+    # of reference torque for a loaded compressor, as much as the fault, so their range is learned.
+    ChannelSpec(
+        "engine_friction", +1, block_s=5.0, unit="% ref torque", sigma_floor=0.1, switching_loads=True
+    ),
     # Friction 1.1x is 0.5-1.1 % of reference torque, 1.5-4 block standard deviations (0.15-0.5 %).
     ChannelSpec("force_balance", +1, block_s=10.0, unit="% ref torque", sigma_floor=0.15, design_shift=1.5),
     # A bin's factor is learned from ten seconds of it: transients there leave it a few percent off (up
@@ -88,8 +93,13 @@ MIN_NET_TORQUE_PCT = 5.0  # driving, not coasting: on overrun the engine reports
 GUARD_S = 0.5
 SETTLE_S = 1.5
 SLOPE_WINDOW_S = 0.1  # either side of the instant: SSI comes every 100 ms
+# The pipeline's grade is matched to its acceleration and speed by the time it refers to, nearest within
+# half their 0.1 s spacing: published live it runs ahead of them, and on its own time grid.
+GRADE_MATCH_S = 0.05
+PENDING_INSTANTS = 600  # a minute of instants waiting for their grade; older ones are dropped
 # Engine friction: standing, on the brake, accelerator up, for this long around the instant judged.
 IDLE_BEFORE_S, IDLE_AFTER_S, IDLE_LAG_S = 3.0, 1.0, 1.5
+IDLE_SAMPLE_S = 1.0
 # The standstill speed and the brake position of the idle check are the installation's (HealthConfig):
 # the emulated CCVS1's 0.07 km/h of noise at a stop and its transmission's 5 % are no real truck's.
 # Fuel: the map is learned from this much working operation, then the residual only where it applies.
@@ -162,6 +172,7 @@ class HealthMonitor(ResumedEngineConstants):
         # force balance reads the map through it instead (the idle residual's speed does not move).
         self.friction_map = SpeedMap()
         self.not_idle = History()
+        self._last_idle_sample = -math.inf
         # Resumed from a checkpoint, until EC1 is heard.
         self._next_idle_check = -math.inf
         self._warm = False
@@ -172,6 +183,8 @@ class HealthMonitor(ResumedEngineConstants):
         self._ci95: dict[str, tuple[float, float]] = {}
         self._instant: dict[str, float] = {}
         self._instant_t = math.nan
+        self._grades = History()  # the published grade by the time it refers to (t_ref)
+        self._pending: deque[tuple[float, float, float]] = deque()  # (t, accel, speed) awaiting a grade
         self.road_load: RoadLoad | None = None
         # (valid excitation, the estimator's load then, its mass and C1 standard deviations)
         self._loads: list[LaggedLoad] = []
@@ -201,7 +214,7 @@ class HealthMonitor(ResumedEngineConstants):
 
     def _on_eec1(self, t: float, v: dict[str, float | None]) -> None:
         if t >= self._next_idle_check:
-            self._next_idle_check = t + 1.0
+            self._next_idle_check = t + IDLE_SAMPLE_S
             self._idle_sample(t - IDLE_LAG_S)
 
     def _on_eec3(self, t: float, v: dict[str, float | None]) -> None:
@@ -276,19 +289,32 @@ class HealthMonitor(ResumedEngineConstants):
         pct = self.state.torque_pct.mean(t - 0.5, t + 0.5)
         friction = self.state.friction_pct.at(t)
         if pct is not None and friction is not None:
-            self.channels["engine_friction"].add(t, engine_friction_residual(pct, friction), 1.0)
+            channel = self.channels["engine_friction"]
+            if t - self._last_idle_sample > IDLE_SAMPLE_S + 0.5:  # the idle was broken: another stop
+                channel.new_segment()
+            self._last_idle_sample = t
+            channel.add(t, engine_friction_residual(pct, friction), 1.0)
 
     # --- the pipeline's estimates -------------------------------------------------------------
 
     def on_estimate(self, estimate: Estimate) -> None:
         name = estimate.name
-        if name in ("accel_mps2", "speed_mps", "grade"):
+        if name in ("accel_mps2", "speed_mps"):
             if estimate.t_ref != self._instant_t:
                 self._instant_t = estimate.t_ref
                 self._instant.clear()
             self._instant[name] = estimate.value
-            if name == "grade" and len(self._instant) == 3:
-                self._force_sample(estimate.t_ref)
+            if len(self._instant) == 2:
+                self._pending.append(
+                    (estimate.t_ref, self._instant["accel_mps2"], self._instant["speed_mps"])
+                )
+                if len(self._pending) > PENDING_INSTANTS:
+                    self._pending.popleft()
+                self._judge_pending()
+            return
+        if name == "grade":
+            self._grades.append(estimate.t_ref, estimate.value)
+            self._judge_pending()
             return
         self._latest[name] = estimate.value
         if estimate.ci95 is not None:
@@ -331,9 +357,21 @@ class HealthMonitor(ResumedEngineConstants):
                 self._take_road_load(*lagged)
 
     def _road_load_sigma(self) -> np.ndarray:
-        """Standard deviations of the estimator's mass (kg) and C1 (N), from its 95 % intervals."""
+        """Standard deviations of the estimator's mass (kg) and C1 (N), from its 95 % intervals.
+
+        The mass is the tractive gain k over the k/m that driving identifies, and its interval holds k's
+        uncertainty too (all of the installation's, uncalibrated). The residual reads the reported torque
+        through the same k (_gain), so k cancels in it: only k/m's share of the mass's spread is kept."""
         widths = [high - low for low, high in (self._ci95.get(n, (0.0, 0.0)) for n in ("mass_kg", "c1_n"))]
-        return np.array(widths) / (2 * 1.96)
+        mass_sigma, c1_sigma = np.array(widths) / (2 * 1.96)
+        low, high = self._ci95.get("tractive_gain", (1.0, 1.0))
+        gain_share = self._latest.get("mass_kg", 0.0) * (high - low) / (2 * 1.96 * self._gain())
+        return np.array([math.sqrt(max(mass_sigma**2 - gain_share**2, 0.0)), c1_sigma])
+
+    def _gain(self) -> float:
+        """The tractive gain the estimator reads its mass with (1 until it says: uncalibrated)."""
+        gain = self._latest.get("tractive_gain", 1.0)
+        return gain if math.isfinite(gain) and gain > 0 else 1.0
 
     def _take_road_load(self, excitation_s: float, load: RoadLoad, sigma: np.ndarray) -> None:
         """Judge by ``load`` from now on, and the calibration's samples by it too: a healthy level
@@ -346,9 +384,16 @@ class HealthMonitor(ResumedEngineConstants):
         if not channel.calibrating:
             channel.recalibrate([self._force_residual(load, inputs) for inputs in self._calibration_inputs])
 
-    def _force_sample(self, t: float) -> None:
+    def _judge_pending(self) -> None:
+        """Each instant whose grade has been published (the grade may come before or after it)."""
+        grades = self._grades
+        while self._pending and grades.times and self._pending[0][0] <= grades.times[-1] + 1e-6:
+            t, accel, speed = self._pending.popleft()
+            grade = grades.mean(t - GRADE_MATCH_S, t + GRADE_MATCH_S)
+            self._force_sample(t, accel, speed, math.nan if grade is None else grade)
+
+    def _force_sample(self, t: float, accel: float, speed: float, grade: float) -> None:
         load, reference = self.road_load, self.reference_torque_nm
-        speed = self._instant["speed_mps"]
         if load is None or reference is None or speed < MIN_SPEED_MPS or not math.isfinite(speed):
             return
         if (
@@ -363,7 +408,6 @@ class HealthMonitor(ResumedEngineConstants):
             return
         if pct - self.friction_map.at(rpm) < MIN_NET_TORQUE_PCT:
             return
-        accel, grade = self._instant["accel_mps2"], self._instant["grade"]
         offset = self._latest.get("accelerometer_offset_mps2", 0.0)
         pitch = self.state.pitch_deg
         if pitch.values:
@@ -383,6 +427,8 @@ class HealthMonitor(ResumedEngineConstants):
     def _force_residual(self, load: RoadLoad, s: ForceSample) -> tuple[float, float, float, np.ndarray]:
         """(t, residual, weight, sensitivity) of one force-balance sample under ``load``."""
         config = self.config
+        # The true wheel force is k times the one computed from torque (the pipeline's force model).
+        efficiency = config.driveline_efficiency * self._gain()
         residual = force_balance_residual(
             load,
             s.accel,
@@ -393,13 +439,11 @@ class HealthMonitor(ResumedEngineConstants):
             s.rpm,
             s.reference_nm,
             s.engine_inertia_kgm2,
-            config.driveline_efficiency,
+            efficiency,
             config.wheel_rotating_mass_kg,
             s.accel_offset_mps2,
         )
-        sensitivity = force_balance_sensitivity(
-            s.accel, s.speed, s.grade, s.rpm, s.reference_nm, config.driveline_efficiency
-        )
+        sensitivity = force_balance_sensitivity(s.accel, s.speed, s.grade, s.rpm, s.reference_nm, efficiency)
         return s.t, residual, 0.1, sensitivity
 
     # --- DM1 ----------------------------------------------------------------------------------

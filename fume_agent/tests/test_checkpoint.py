@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -96,7 +97,7 @@ def _corrupt(body: dict, how: str) -> dict:
         ("nan", "filters.kalman: missing or malformed"),
         ("shape", "filters.rls: missing or malformed"),
         ("missing", "state: missing or malformed ('accepted')"),
-        ("one filter", "filters: missing or malformed (expected one of each of kalman, rls)"),
+        ("one filter", "state: missing or malformed (joint_grade and filters disagree)"),
         ("version", "version 99"),
     ],
 )
@@ -113,3 +114,16 @@ def test_truncated_checkpoint_is_not_json(tmp_path):
     path.write_text(json.dumps(checkpoint.to_json(_learned(), "lmtv"))[:100])
     with pytest.raises(InputError, match="not JSON"):
         checkpoint.load(path, "lmtv")
+
+
+def test_a_truck_without_an_accelerometer_resumes_its_kalman_filter_alone(tmp_path):
+    state = parameter_prior(prior_mass_kg=25_000.0, joint_grade=True)
+    joint = replace(_learned(), joint_grade=True, filters={"kalman": (state, DEFAULT_DRIFT, 0)})
+    path = tmp_path / "class8.json"
+    checkpoint.write_atomically(path, checkpoint.to_json(joint, "class8"))
+    resumed = checkpoint.load(path, "class8")
+    assert resumed is not None and set(resumed.pipeline.filters) == {"kalman"}
+    # With an accelerometer both filters run: one alone is a damaged file.
+    checkpoint.write_atomically(path, checkpoint.to_json(replace(joint, joint_grade=False), "class8"))
+    with pytest.raises(InputError, match="joint_grade and filters disagree"):
+        checkpoint.load(path, "class8")
