@@ -40,7 +40,9 @@ ENGINE = 0x00
 OIL_PRESSURE_DTCS = {(100, 18), (100, 1)}  # SPN 100 below normal: moderately severe, most severe
 PACE_P50_MS = 20.0  # the emulator's schedule lateness that still counts as real time
 PACE_P99_MS = 500.0
-NAME_SETTLE_S = 0.5  # the kernel ties a NAME to an address once the claim has stood uncontested a while
+# The kernel ties a NAME to an address once the claim has stood uncontested a while, and a message
+# reassembled from a BAM that began before then carries none: EC1's BAM takes up to about a second.
+NAME_SETTLE_S = 1.5
 
 Message = tuple[int, int, bytes]  # (PGN, source address, data) as one J1939 message
 
