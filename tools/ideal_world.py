@@ -49,7 +49,7 @@ def _text(vehicle_id: str) -> str:
             f'source = "{oracle}"',
             f"wheels = {WHEELS}",
             f'rolling_radius_factor = {{ value = {factor!r}, sigma = 0.0, source = "{oracle}" }}',
-            f'wheel_inertia_kgm2 = {{ value = {p["wheel_inertia_kgm2"] / WHEELS!r}, sigma = 0.0, '
+            f"wheel_inertia_kgm2 = {{ value = {p['wheel_inertia_kgm2'] / WHEELS!r}, sigma = 0.0, "
             f'source = "{oracle}" }}',
             "[driveline]",
             'class = "the plant\'s"',
