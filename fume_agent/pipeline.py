@@ -558,7 +558,7 @@ class Pipeline(ResumedEngineConstants):
             return None
         state = self._filters[self.primary_filter].state
         gain, (low, high) = self._measured_gain(state)
-        estimate = self._physical(state)
+        estimate = physical(state, self.config.wheel_rotating_mass_kg, gain)  # as _physical reads it
         offset = 0.0 if self.joint_grade else self._accelerometer_offset(estimate)[0]
         c1 = estimate.c1_n + offset * (known + self.config.wheel_rotating_mass_kg)
         weight = known * G
