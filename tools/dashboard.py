@@ -179,7 +179,7 @@ def _paced(
 
 def _agent_args(vehicle: str) -> argparse.Namespace:
     """The offline agent's options: ``fume-agent``'s own defaults (so new options need nothing here),
-    nothing published."""
+    nothing published (no zenoh session)."""
     parser = argparse.ArgumentParser()
     add_common_arguments(parser)
     return parser.parse_args(["--vehicle", vehicle, "--no-zenoh", "--quiet"])
@@ -214,7 +214,7 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, lambda signum, frame: stop.set())
     signal.signal(signal.SIGINT, lambda signum, frame: stop.set())
     figures = _BusFigures(rerun, args.bitrate or info.get("bitrate") or DEFAULT_BITRATE)
-    agent = None if args.no_agent else AgentRun(_agent_args(vehicle), "dashboard", rerun=rerun)
+    agent = None if args.no_agent else AgentRun(_agent_args(vehicle), "dashboard", None, rerun=rerun)
     # Truth first: a viewer then has it at hand when the frames start to arrive.
     drawn_truth = _log_truth(rerun, truth_samples, wall_clock)
 

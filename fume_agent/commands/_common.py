@@ -9,6 +9,7 @@ import time
 from collections.abc import Iterable, Iterator
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import can
 
@@ -103,6 +104,26 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     add_rerun_arguments(parser)
 
 
+def start_agent(
+    args: argparse.Namespace, run_name: str, frames: Iterable[can.Message | None], live: bool = False
+) -> tuple[AgentRun, Iterable[can.Message | None]]:
+    """The agent and the frames it consumes. The zenoh session opens first, so a bad zenoh option fails
+    before the bus is heard. Live with the installation given, the truck is checked beside the run (a
+    refused mismatch stops it, and its outputs are removed); otherwise it is identified before any output
+    opens."""
+    session = open_session_from_args(args)
+    try:
+        if live and (args.installation or args.vehicle):
+            agent = AgentRun(args, run_name, session, live=True)
+            return agent, identify_alongside(args, frames, agent)
+        heard, identity = identify_vehicle(args, frames, live=live)
+        return AgentRun(args, run_name, session, live=live, identity=identity), heard
+    except BaseException:
+        if session is not None:
+            session.close()
+        raise
+
+
 def identify_vehicle(
     args: argparse.Namespace, frames: Iterable[can.Message | None], live: bool = False
 ) -> tuple[Iterable[can.Message | None], Check]:
@@ -162,11 +183,14 @@ class AgentRun:
         self,
         args: argparse.Namespace,
         run_name: str,
+        session: Any | None,
         live: bool = False,
         rerun: RerunLog | None = None,
         identity: Check | None = None,
     ) -> None:
-        """``rerun``: log into this recording (its owner closes it) instead of one from the Rerun options.
+        """``session``: the zenoh session (open_session_from_args, opened before the bus is heard so a bad
+        zenoh option fails first; closed here).
+        ``rerun``: log into this recording (its owner closes it) instead of one from the Rerun options.
         ``identity``: how the bus fitted the installation (identify_vehicle), for the outputs and summary;
         without it the installation must be named (--vehicle or --installation)."""
         if not (args.installation or args.vehicle):
@@ -189,7 +213,7 @@ class AgentRun:
             args.vehicle_id = args.vehicle
         # Read before any output is opened, so a bad checkpoint leaves nothing behind.
         resumed = None if args.checkpoint is None else checkpoint.load(args.checkpoint, args.vehicle)
-        self.session = open_session_from_args(args)
+        self.session = session
         self._own_rerun = rerun is None
         if rerun is None:
             rerun = RerunLog.from_args(args, "fume_agent", recording_id=f"{args.vehicle_id}-{run_name}")

@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 from fume_agent.bus_input import recorded_frames
-from fume_agent.commands._common import AgentRun, add_common_arguments, identify_vehicle
+from fume_agent.commands._common import add_common_arguments, start_agent
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -19,8 +19,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def replay(args: argparse.Namespace) -> int:
-    frames, identity = identify_vehicle(args, recorded_frames(args.recording))
-    agent = AgentRun(args, run_name=f"replay-{args.recording.stem}", identity=identity)
+    agent, frames = start_agent(args, f"replay-{args.recording.stem}", recorded_frames(args.recording))
     started = time.perf_counter()
     complete = False
     try:

@@ -10,7 +10,7 @@ import threading
 import time
 
 from fume_agent.bus_input import LiveFrames
-from fume_agent.commands._common import AgentRun, add_common_arguments, identify_alongside, identify_vehicle
+from fume_agent.commands._common import add_common_arguments, start_agent
 from fume_agent.sources import CHECK_INTERVAL_S
 from fume_hil.bus import default_spec, parse_spec
 from fume_hil.realtime import add_realtime_argument, apply_realtime
@@ -47,14 +47,7 @@ def run(args: argparse.Namespace) -> int:
     frames = LiveFrames(
         spec, stop, poll_s=CHECK_INTERVAL_S, on_open=None if args.quiet else lambda: _listening(spec)
     )
-    if args.installation or args.vehicle:
-        # Checked beside the run: a refused mismatch stops it, and its outputs are removed.
-        agent = AgentRun(args, run_name=f"live-{int(time.time())}", live=True)
-        heard = identify_alongside(args, frames, agent)
-    else:
-        # Chosen from the bus before any output opens.
-        heard, identity = identify_vehicle(args, frames, live=True)
-        agent = AgentRun(args, run_name=f"live-{int(time.time())}", live=True, identity=identity)
+    agent, heard = start_agent(args, f"live-{int(time.time())}", frames, live=True)
     # Frames make short-lived objects and no cycles worth chasing, while the histories hold many
     # long-lived ones: a full collector pass over those is a latency spike of several milliseconds.
     gc.collect()
