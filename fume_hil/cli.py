@@ -8,16 +8,33 @@ from collections.abc import Sequence
 from types import ModuleType
 
 
+class _UsageError(Exception):
+    """An option or argument argparse refused (its message names it)."""
+
+
+class _OneLineParser(argparse.ArgumentParser):
+    """argparse's parser, raising its complaint instead of printing the whole usage before it (the
+    subcommands' parsers are of the same class, so they do too)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        raise _UsageError(message)
+
+
 def run_commands(prog: str, description: str, commands: Sequence[ModuleType], argv: list[str] | None) -> int:
     """Each module in ``commands`` adds its subparser (``add_parser(subparsers)``, setting ``func``); the
-    chosen one runs, and an ``InputError`` it raises becomes ``<prog>: error: <where>: <problem>``."""
+    chosen one runs. An option the parser refuses, or an ``InputError`` the command raises, becomes one
+    line, ``<prog>: error: <where>: <problem>``, and exit status 2."""
     from fume_hil.errors import InputError
 
-    parser = argparse.ArgumentParser(prog=prog, description=description)
+    parser = _OneLineParser(prog=prog, description=description)
     subparsers = parser.add_subparsers(dest="command", required=True)
     for command in commands:
         command.add_parser(subparsers)
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except _UsageError as err:
+        print(f"{prog}: error: {err} (--help lists the options)", file=sys.stderr)
+        return 2
     try:
         return args.func(args)
     except InputError as err:

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from fume_hil.atomic import commit, discard, partial_path
+from fume_hil.options import integer
 
 TIMELINE = "time"
 FLUSH_EVERY = 512
@@ -37,10 +38,16 @@ def add_rerun_arguments(parser: argparse.ArgumentParser) -> None:
     )
     mode.add_argument("--rerun-serve", action="store_true", help="serve a web viewer on loopback")
     group.add_argument(
-        "--rerun-web-port", type=int, default=9090, help="the served web viewer's port (default 9090)"
+        "--rerun-web-port",
+        type=integer(1, 65535),
+        default=9090,
+        help="the served web viewer's port (default 9090)",
     )
     group.add_argument(
-        "--rerun-grpc-port", type=int, default=9876, help="the served recording's gRPC port (default 9876)"
+        "--rerun-grpc-port",
+        type=integer(1, 65535),
+        default=9876,
+        help="the served recording's gRPC port (default 9876)",
     )
 
 

@@ -187,11 +187,35 @@ def bus_spec(id: str, spec: str, *expect: str) -> Case:
     return Case(f"bus-spec-{id}", "fume-agent", args, "", (f"bus spec {spec!r}", *expect), names_file=False)
 
 
+def option(id: str, program: str, args: tuple[str, ...], *expect: str) -> Case:
+    """A numeric option that is no number for its job (issue 21): refused by the parser, before the run."""
+    outputs = {"fume-emulator": EMULATOR_OUTPUTS, "fume-agent": AGENT_OUTPUTS}[program]
+    return Case(f"option-{id}", program, (*args, *outputs), "", expect, names_file=False)
+
+
+def agent_option(id: str, *args: str, expect: tuple[str, ...]) -> Case:
+    return option(id, "fume-agent", ("replay", "{in}", "--vehicle", "lmtv", *args), *expect)
+
+
 # The shipped mapping, bound to a file that exists (the loader checks the FMU only for existence).
 MAPPING_FMU = re.search(r'(?m)^fmu\s*=\s*"([^"]+)"', MAPPING_PATH.read_text(encoding="utf-8"))
 MAPPING = MAPPING_PATH.read_text(encoding="utf-8").replace(MAPPING_FMU.group(1), str(MAPPING_PATH))
 
 CASES = [
+    # What each did before it was refused here: NaN estimates with exit 0; a ZeroDivisionError; a 65 t
+    # mass for a 9.5 t truck with exit 0; a crash; an error that blamed --plant; the same.
+    agent_option("prior-nan", "--prior-mass-kg", "nan", expect=("--prior-mass-kg", "not a finite number")),
+    agent_option("prior-zero", "--prior-mass-kg", "0", expect=("--prior-mass-kg", "outside 500..100000")),
+    agent_option("efficiency", "--driveline-efficiency", "5", expect=("--driveline-efficiency", "outside")),
+    option(
+        "agent-duration",
+        "fume-agent",
+        ("run", "--bus", "virtual:x", "--duration", "nan", "--vehicle", "lmtv"),
+        *("--duration", "not a finite number"),
+    ),
+    option("seed", "fume-emulator", ("run", "--seed", "-1"), *("--seed", "-1 is below 0")),
+    option("payload", "fume-emulator", ("run", "--payload-kg", "nan"), *("--payload-kg", "not a finite")),
+    option("duration", "fume-emulator", ("run", "--duration", "0"), *("--duration", "0 is not above 0")),
     cycle("missing", None, "cannot read"),
     cycle("empty", "", "empty"),
     cycle("header-only", CYCLE_HEADER, "at least 2 samples"),

@@ -33,6 +33,7 @@ from fume_hil.can_bits import extended_frame_bits
 from fume_hil.dashboard import BUS_STATS, ECONOMY, OPERATING_POINT
 from fume_hil.dashboard import blueprint as dashboard_blueprint
 from fume_hil.errors import InputError
+from fume_hil.options import integer, number
 from fume_hil.streams import Sample, read_jsonl
 from fume_hil.viz import EPOCH_THRESHOLD_S, RerunLog, add_rerun_arguments
 from tools.record import METADATA, STREAM_FILES, bus_log_of
@@ -53,9 +54,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--truth", type=Path, help="truth JSON Lines (default: the one beside the log)")
     parser.add_argument(
-        "--bitrate", type=int, help="for the bus load (default: the recording's, else 250000)"
+        "--bitrate", type=integer(1), help="for the bus load (default: the recording's, else 250000)"
     )
-    parser.add_argument("--speed", type=float, help="stream at this multiple of the recording's pace")
+    parser.add_argument(
+        "--speed", type=number(above=0.0), help="stream at this multiple of the recording's pace"
+    )
     parser.add_argument("--no-agent", action="store_true", help="draw the bus and truth only")
     parser.add_argument("--quiet", action="store_true")
     add_rerun_arguments(parser)
@@ -188,8 +191,6 @@ def _agent_args(vehicle: str) -> argparse.Namespace:
 def run(args: argparse.Namespace) -> int:
     if not (args.rerun_save or args.rerun_connect is not None or args.rerun_serve):
         raise InputError("fume dashboard", "needs --rerun-save FILE, --rerun-connect [ADDR] or --rerun-serve")
-    if args.speed is not None and not args.speed > 0:
-        raise InputError("--speed", f"{args.speed} is not positive")
     log = bus_log_of(args.recording) if args.recording.is_dir() else args.recording
     frames = recorded_frames(log)  # checks the log before anything is opened
     info = _run_info(args.recording)

@@ -14,6 +14,7 @@ import time
 from collections import deque
 from pathlib import Path
 
+from fume_hil.options import integer, number
 from fume_hil.streams import Sample
 from tools.processes import AGENT_DRAIN_S, AGENT_READY_S, Bench, hub, running, stop, wait_for
 from tools.scoring import score
@@ -27,9 +28,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--cycle", default="vecto_regional", help="drive cycle (default: VECTO regional, graded)"
     )
-    parser.add_argument("--payload-kg", type=float, default=1500.0)
-    parser.add_argument("--duration", type=float, default=180.0, help="seconds of real time (default 180)")
-    parser.add_argument("--seed", type=int, default=7)
+    parser.add_argument("--payload-kg", type=number(0.0), default=1500.0)
+    parser.add_argument(
+        "--duration", type=number(above=0.0), default=180.0, help="seconds of real time (default 180)"
+    )
+    parser.add_argument("--seed", type=integer(0), default=7)
     parser.add_argument(
         "--realism",
         default="typical",

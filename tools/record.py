@@ -30,6 +30,7 @@ import can
 
 from fume_hil.atomic import AtomicTextFile, partial_path
 from fume_hil.errors import InputError
+from fume_hil.options import number
 from fume_hil.streams import (
     Sample,
     SequenceGaps,
@@ -59,7 +60,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--bus", help="bus spec (default: socketcan:vcan0 if present, else udp_multicast)")
     parser.add_argument("--format", choices=FORMATS, default="blf", help="bus log format (default blf)")
     parser.add_argument("--vehicle-id", default="*", help="record this vehicle's streams (default: all)")
-    parser.add_argument("--duration", type=float, help="stop after this many seconds (default: at SIGINT)")
+    parser.add_argument(
+        "--duration", type=number(above=0.0), help="stop after this many seconds (default: at SIGINT)"
+    )
     parser.add_argument("--quiet", action="store_true")
     add_zenoh_arguments(parser)
     parser.set_defaults(func=run)

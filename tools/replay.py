@@ -18,6 +18,7 @@ import numpy as np
 
 from fume_agent.bus_input import recorded_frames
 from fume_hil.errors import InputError
+from fume_hil.options import number
 from tools.record import bus_log_of
 
 PROGRESS_EVERY_S = 0.25
@@ -30,7 +31,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--bus", help="bus spec (default: socketcan:vcan0 if present, else udp_multicast)")
     pace = parser.add_mutually_exclusive_group()
     pace.add_argument(
-        "--speed", type=float, default=1.0, help="time scale: 2 plays twice as fast (default 1)"
+        "--speed", type=number(above=0.0), default=1.0, help="time scale: 2 plays twice as fast (default 1)"
     )
     pace.add_argument("--afap", action="store_true", help="as fast as possible")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -81,8 +82,6 @@ def scan(log: Path) -> tuple[int, float, float]:
 def run(args: argparse.Namespace) -> int:
     from fume_hil.bus import default_spec, open_bus
 
-    if not args.afap and not args.speed > 0:
-        raise InputError("--speed", f"{args.speed} is not positive")
     log = recording_log(args.recording)
     total, first, last = scan(log)
     if total == 0:

@@ -18,6 +18,7 @@ import numpy as np
 
 from fume_agent.tvr import DEFAULT_ALPHA, DEFAULT_EPS, tvr_diff
 from fume_hil.errors import InputError, read_text
+from fume_hil.options import integer, number
 from fume_hil.streams import AtomicTextFile
 
 LOG_SUFFIXES = (".blf", ".asc", ".log", ".mf4", ".trc")
@@ -32,12 +33,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--signal", default="CCVS1.WheelBasedVehicleSpeed", help="bus log: GROUP.SIGNAL")
     parser.add_argument("--out", type=Path, help="output CSV (default: INPUT stem + .tvr.csv)")
     parser.add_argument(
-        "--alpha", type=float, default=DEFAULT_ALPHA, help=f"regularization (default {DEFAULT_ALPHA})"
+        "--alpha",
+        type=number(above=0.0),
+        default=DEFAULT_ALPHA,
+        help=f"regularization (default {DEFAULT_ALPHA})",
     )
     parser.add_argument(
-        "--eps", type=float, default=DEFAULT_EPS, help=f"smoothing of |.| (default {DEFAULT_EPS})"
+        "--eps", type=number(above=0.0), default=DEFAULT_EPS, help=f"smoothing of |.| (default {DEFAULT_EPS})"
     )
-    parser.add_argument("--max-iter", type=int, default=200)
+    parser.add_argument("--max-iter", type=integer(1), default=200)
     parser.add_argument("--quiet", action="store_true")
     parser.set_defaults(func=run)
 
@@ -83,16 +87,16 @@ def _from_csv(path: Path, column: str | None, time_column: str | None) -> tuple[
     time_index = _column(path, header, time_column, 0)
     value_index = _column(path, header, column, 1)
     t, y = [], []
-    for number, row in enumerate(rows[1:], 2):
+    for line, row in enumerate(rows[1:], 2):
         if not row:
             continue
         try:
             t.append(float(row[time_index]))
             y.append(float(row[value_index]))
         except (ValueError, IndexError):
-            raise InputError(f"{path}:{number}", "not a number in the time or value column") from None
+            raise InputError(f"{path}:{line}", "not a number in the time or value column") from None
         if not (math.isfinite(t[-1]) and math.isfinite(y[-1])):
-            raise InputError(f"{path}:{number}", "the time or the value is not finite")
+            raise InputError(f"{path}:{line}", "the time or the value is not finite")
     t_arr = np.asarray(t)
     steps = np.diff(t_arr)
     if np.any(steps <= 0):

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 from fume_hil import atomic
 from fume_hil.errors import InputError
 from fume_hil.j1939.override import DEFAULT_LOAD_PGN, check_load_pgn
+from fume_hil.options import integer, number
 from fume_hil.realtime import add_realtime_argument, apply_realtime
 from fume_hil.streams import StreamPublisher, add_zenoh_arguments, open_session_from_args
 from fume_hil.viz import RerunLog, add_rerun_arguments
@@ -28,19 +29,21 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--vehicle", default="lmtv", help="vehicle profile name or .toml path (default lmtv)")
     parser.add_argument("--cycle", default="hhddt_transient", help="drive cycle name or .csv path")
     parser.add_argument("--route", help="take the road grade (by distance) from this cycle instead")
-    parser.add_argument("--route-start-m", type=float, default=0.0, help="start this far into the route")
-    parser.add_argument("--payload-kg", type=float, default=1500.0)
+    parser.add_argument(
+        "--route-start-m", type=number(0.0), default=0.0, help="start this far into the route"
+    )
+    parser.add_argument("--payload-kg", type=number(0.0), default=1500.0)
     parser.add_argument("--bus", help="bus spec (default: socketcan:vcan0 if present, else udp_multicast)")
     parser.add_argument("--bus-profile", help="bus profile name or .toml path (default: the vehicle's)")
     parser.add_argument("--plant", default="builtin", help="plant: builtin, or fmu:PATH (default builtin)")
-    parser.add_argument("--seed", type=int, default=7)
+    parser.add_argument("--seed", type=integer(0), default=7)
     parser.add_argument(
         "--unit",
-        type=int,
+        type=integer(0),
         help="which truck of the vehicle profile realism draws (default: --seed); the run's weather and "
         "noise still come from --seed, so one unit can be driven on several runs",
     )
-    parser.add_argument("--duration", type=float, help="stop after this many simulated seconds")
+    parser.add_argument("--duration", type=number(above=0.0), help="stop after this many simulated seconds")
     parser.add_argument("--scenario", help="fault scenario: a shipped scenario's name or a .toml path")
     parser.add_argument(
         "--realism",
@@ -91,14 +94,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     )
     engine.add_argument(
         "--engine-silence-periods",
-        type=float,
+        type=number(),
         default=2.0,
         help="release when EEC1 has been silent this many of its periods (default 2: the release is on the "
         "bus within 3 periods of the last EEC1)",
     )
     engine.add_argument(
         "--too-slow-ms",
-        type=float,
+        type=number(above=0.0),
         default=200.0,
         help="warn when engine data age p99 plus command-to-response delay exceed this (default 200)",
     )
@@ -122,14 +125,10 @@ def _check(args: argparse.Namespace) -> None:
         raise InputError(
             "--afap", "needs --record FILE: an as-fast-as-possible run only makes sense into a log"
         )
-    if args.payload_kg < 0:
-        raise InputError("--payload-kg", f"{args.payload_kg} is negative")
     if args.follow_advice and (args.afap or args.no_zenoh):
         raise InputError("--follow-advice", "needs a live run with zenoh (not --afap or --no-zenoh)")
     if args.realtime_priority is not None and args.afap:
         raise InputError("--realtime-priority", "is for a live run, not --afap")
-    if args.duration is not None and args.duration <= 0:
-        raise InputError("--duration", f"{args.duration} is not positive")
     if args.engine == "external":
         if not 1.0 < args.engine_silence_periods <= 50.0:
             raise InputError(

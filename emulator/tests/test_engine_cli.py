@@ -12,7 +12,7 @@ from emulator.engine.cli import main as engine_main
     [
         (["--load-pgn", "0xFF00"], "--load-pgn: 0xff00 is not a PDU1 PGN"),
         (["--command-latency-ms", "-5"], "--command-latency-ms: -5 is outside 0..1000 ms"),
-        (["--duration", "0"], "--duration: 0.0 is not positive"),
+        (["--duration", "nan"], "argument --duration: nan is not a finite number"),
         (
             ["--plant", "fmu:/no/such/engine.fmu"],
             "--plant: plant spec 'fmu:/no/such/engine.fmu': no such file",
@@ -27,10 +27,9 @@ def test_fume_engine_refuses_bad_input_in_one_line(capsys, args, says):
 
 
 def test_fume_engine_needs_an_absorber_address_on_the_bus(capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        engine_main(["run", "--absorber-address", "0xFF"])
-    assert exit_info.value.code == 2
-    assert "is not a J1939 address" in capsys.readouterr().err
+    assert engine_main(["run", "--absorber-address", "0xFF"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "argument --absorber-address: 0xFF is not a J1939 address" in err
 
 
 @pytest.mark.parametrize(

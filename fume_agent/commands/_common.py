@@ -22,8 +22,12 @@ from fume_agent.installations import Installation, load_installation, shipped
 from fume_agent.outputs import AdviceSink, EstimateSink, HealthSink, SecuritySink
 from fume_agent.sources import SourceWatch
 from fume_hil.errors import InputError
+from fume_hil.options import number
 from fume_hil.streams import StreamPublisher, add_zenoh_arguments, open_session_from_args
 from fume_hil.viz import RerunLog, add_rerun_arguments
+
+# What a truck can weigh, for the mass options (a calibration file's plausible mass, fume_agent.calibration).
+TRUCK_MASS_KG = calibration_file.PLAUSIBLE["mass_kg"]
 
 
 def add_common_arguments(parser: argparse.ArgumentParser) -> None:
@@ -51,8 +55,12 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--health", type=Path, help="write health samples (alarms, residuals, DTCs) to a JSON Lines file"
     )
-    parser.add_argument("--driveline-efficiency", type=float, help="override the installation's value")
-    parser.add_argument("--prior-mass-kg", type=float, help="override the installation's value")
+    parser.add_argument(
+        "--driveline-efficiency", type=number(0.5, 1.0), help="override the installation's value"
+    )
+    parser.add_argument(
+        "--prior-mass-kg", type=number(*TRUCK_MASS_KG), help="override the installation's value"
+    )
     parser.add_argument(
         "--mass-filter", choices=("kalman", "rls"), help="publish this filter's estimates (default kalman)"
     )
@@ -70,7 +78,7 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     calibrate = parser.add_mutually_exclusive_group()
     calibrate.add_argument(
         "--calibration-mass-kg",
-        type=float,
+        type=number(*TRUCK_MASS_KG),
         metavar="KG",
         help="this drive is at a known total mass (a weigh ticket): learn the tractive gain and the rolling "
         "resistance instead of the mass",
@@ -262,8 +270,6 @@ class AgentRun:
     def _calibration_settings(args: argparse.Namespace, fitted: Installation) -> dict[str, object]:
         """A drive at known mass, or the calibration of an earlier one (read before any output opens)."""
         known = fitted.curb_mass_kg.value if args.calibrate_empty else args.calibration_mass_kg
-        if known is not None and not 500.0 <= known <= 100_000.0:
-            raise InputError("--calibration-mass-kg", f"{known:g} kg is not a truck's mass")
         if args.calibration_out is not None and known is None:
             raise InputError(
                 "--calibration-out",

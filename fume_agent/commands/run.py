@@ -13,13 +13,16 @@ from fume_agent.bus_input import LiveFrames
 from fume_agent.commands._common import add_common_arguments, start_agent
 from fume_agent.sources import CHECK_INTERVAL_S
 from fume_hil.bus import default_spec, parse_spec
+from fume_hil.options import number
 from fume_hil.realtime import add_realtime_argument, apply_realtime
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("run", help="run on a live bus", description=__doc__)
     parser.add_argument("--bus", help="bus spec (default: socketcan:vcan0 if present, else udp_multicast)")
-    parser.add_argument("--duration", type=float, help="stop after this many seconds of wall time")
+    parser.add_argument(
+        "--duration", type=number(above=0.0), help="stop after this many seconds of wall time"
+    )
     add_realtime_argument(parser)
     add_common_arguments(parser)
     parser.set_defaults(func=run)

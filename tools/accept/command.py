@@ -14,6 +14,7 @@ import os
 import sys
 from pathlib import Path
 
+from fume_hil.options import integer
 from tools.accept.html import write_html
 from tools.accept.junit import write_junit
 from tools.accept.markdown import write_markdown
@@ -30,7 +31,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("suite", help="a suite .toml path, or a shipped suite's name (example)")
     parser.add_argument("--out", type=Path, help="folder for the reports (default runs/accept/<suite>)")
     parser.add_argument(
-        "--jobs", type=int, help="cases at a time with --afap (default and cap: the cores available)"
+        "--jobs", type=integer(1), help="cases at a time with --afap (default and cap: the cores available)"
     )
     parser.add_argument(
         "--realism",
@@ -50,11 +51,8 @@ def _cores() -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from fume_hil.errors import InputError
 
     suite = load_suite(args.suite, args.realism)
-    if args.jobs is not None and args.jobs < 1:
-        raise InputError("--jobs", f"{args.jobs} is not a positive number of cases")
     jobs = min(args.jobs or _cores(), _cores())
     out = args.out or Path("runs/accept") / suite.name
     mode = "live" if args.live else "afap"

@@ -13,6 +13,7 @@ import sys
 
 from fume_hil.errors import InputError
 from fume_hil.j1939.override import DEFAULT_LOAD_PGN, check_load_pgn
+from fume_hil.options import integer, number
 from fume_hil.realtime import add_realtime_argument, apply_realtime
 
 
@@ -33,8 +34,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         default="builtin",
         help="engine model: builtin, fmu:PATH or mapping:PATH.toml; it needs a load_torque_nm input",
     )
-    parser.add_argument("--seed", type=int, default=11)
-    parser.add_argument("--duration", type=float, help="stop after this many seconds")
+    parser.add_argument("--seed", type=integer(0), default=11)
+    parser.add_argument("--duration", type=number(above=0.0), help="stop after this many seconds")
     parser.add_argument(
         "--realism",
         default="typical",
@@ -74,8 +75,6 @@ def _check(args: argparse.Namespace) -> None:
     for name in ("command_latency_ms", "report_latency_ms"):
         if not 0 <= getattr(args, name) <= 1000:
             raise InputError(f"--{name.replace('_', '-')}", f"{getattr(args, name):g} is outside 0..1000 ms")
-    if args.duration is not None and args.duration <= 0:
-        raise InputError("--duration", f"{args.duration} is not positive")
 
 
 def run(args: argparse.Namespace) -> int:
