@@ -26,6 +26,9 @@ FORMATS = {
 TACTICAL_PREFIX = "tactical:"
 MAX_GRADE = 0.6  # 31°: steeper than any road a wheeled truck drives
 MAX_SPEED_MPS = 50.0  # 180 km/h: a speed column in km/h or mph read as m/s lands beyond it
+# The finest a drive trace comes (100 Hz); closer samples are a time column in the wrong unit, and a
+# cycle of 10⁻¹² s gave a bus load of 4·10⁸ %.
+MIN_STEP_S = 0.01
 
 
 @dataclass(frozen=True)
@@ -146,6 +149,11 @@ def parse_cycle(text: str, source: str, name: str) -> DriveCycle:
     if header is None:
         raise InputError(source, "empty file")
     header = [column.strip() for column in header]
+    seen: set[str] = set()
+    for column in header:
+        if column in seen:
+            raise InputError(f"{source}:1", f"column {column!r} appears twice")
+        seen.add(column)
     columns = _columns_for(header, source)
     index = [header.index(column) for column in columns]
     time_column, speed_column, grade_column = columns
@@ -153,9 +161,11 @@ def parse_cycle(text: str, source: str, name: str) -> DriveCycle:
     for line_number, row in enumerate(reader, 2):
         if not row or all(not cell.strip() for cell in row):
             continue
+        if len(row) != len(header):
+            raise InputError(f"{source}:{line_number}", f"{len(row)} fields, the header has {len(header)}")
         values = []
         for column, i in zip(columns, index, strict=True):
-            cell = row[i].strip() if i < len(row) else ""
+            cell = row[i].strip()
             try:
                 value = float(cell)
             except ValueError:
@@ -178,6 +188,12 @@ def parse_cycle(text: str, source: str, name: str) -> DriveCycle:
         if rows and t <= rows[-1][0]:
             raise InputError(
                 f"{source}:{line_number}", f"{time_column} {t} does not increase (previous {rows[-1][0]})"
+            )
+        if rows and t - rows[-1][0] < MIN_STEP_S:
+            raise InputError(
+                f"{source}:{line_number}",
+                f"{time_column} {t} is {t - rows[-1][0]:.3g} s after the previous sample (at least "
+                f"{MIN_STEP_S:g} s: seconds?)",
             )
         rows.append((t, v, g))
     if len(rows) < 2:

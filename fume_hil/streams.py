@@ -7,7 +7,8 @@ One JSON object per zenoh sample and per ``.jsonl`` line::
 ``t_sim`` is simulation time for truth; for an estimate it is the timestamp of the newest frame it
 used. Optional keys: ``t_ref`` (the instant an estimate describes, in the same time base as
 ``t_sim``, when it lags the newest frame) and ``ci95`` (a ``[low, high]`` interval). ``seq`` counts per
-stream name from 0, so a subscriber can count gaps.
+stream name from 0, so a subscriber can count gaps. The JSON is standard (no ``NaN`` or ``Infinity``
+tokens): a value not available is ``null``, and so is the open end of an unbounded interval.
 """
 
 from __future__ import annotations
@@ -49,13 +50,18 @@ class Sample:
             "t_wall": self.t_wall,
             "seq": self.seq,
         }
-        body.update(self.extra)
-        return json.dumps(body, separators=(",", ":"))
+        body.update({key: _finite_or_none_in(value) for key, value in self.extra.items()})
+        # Standard JSON only: a value not available (NaN, an unbounded interval's end) is null.
+        return json.dumps(body, separators=(",", ":"), allow_nan=False)
 
     @classmethod
     def from_json(cls, text: str) -> Sample:
         body = json.loads(text)
         value = body.pop("value")
+        interval = body.get("ci95")
+        if isinstance(interval, list) and len(interval) == 2:
+            low, high = interval
+            body["ci95"] = [-math.inf if low is None else low, math.inf if high is None else high]
         return cls(
             name=body.pop("name"),
             value=math.nan if value is None else float(value),
@@ -68,6 +74,17 @@ class Sample:
 
 def _finite_or_none(value: float) -> float | None:
     return value if math.isfinite(value) else None
+
+
+def _finite_or_none_in(value: Any) -> Any:
+    """``value`` with every non-finite float in it (in lists, tuples and dicts too) made None."""
+    if isinstance(value, float):
+        return _finite_or_none(value)
+    if isinstance(value, list | tuple):
+        return [_finite_or_none_in(item) for item in value]
+    if isinstance(value, dict):
+        return {key: _finite_or_none_in(item) for key, item in value.items()}
+    return value
 
 
 def key_for(vehicle_id: str, kind: str, name: str) -> str:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import tomllib
 from dataclasses import dataclass
@@ -86,6 +87,32 @@ def _read(name_or_path: str) -> tuple[str, str]:
     return f"{name_or_path}.toml", resource.read_text(encoding="utf-8")
 
 
+def _ascending(parameters: dict[str, float], prefix: str) -> list[str]:
+    return sorted((key for key in parameters if key.startswith(prefix)), key=lambda k: int(k[len(prefix) :]))
+
+
+def _check_order(file: str, parameters: dict[str, float]) -> None:
+    """What each field's own range cannot say: idle below governed speed (the other way round, the
+    governor fuelled without bound), the full-load curve's speeds rising, the gears in use getting
+    taller."""
+    pairs = [("idle_rpm", "governed_rpm")]
+    wot = _ascending(parameters, "wot_rpm_")
+    pairs += list(itertools.pairwise(wot))
+    for low, high in pairs:
+        if not parameters[low] < parameters[high]:
+            raise ProfileError(
+                file, f"plant.{high}", f"{parameters[high]:g} is not above plant.{low} ({parameters[low]:g})"
+            )
+    gears = _ascending(parameters, "gear_ratio_")[: int(parameters["n_gears"])]  # the rest are unused
+    for lower, higher in itertools.pairwise(gears):
+        if not parameters[higher] < parameters[lower]:
+            raise ProfileError(
+                file,
+                f"plant.{higher}",
+                f"{parameters[higher]:g} is not below plant.{lower} ({parameters[lower]:g})",
+            )
+
+
 def load_vehicle(name_or_path: str) -> VehicleProfile:
     """Load a built-in profile by name (e.g. "lmtv") or any profile by path; raises ProfileError."""
     file, text = _read(name_or_path)
@@ -119,6 +146,7 @@ def load_vehicle(name_or_path: str) -> VehicleProfile:
     for key in PARAMETER_NAMES:
         if key not in parameters:
             raise ProfileError(file, f"plant.{key}", "missing")
+    _check_order(file, parameters)
 
     sources_table = _table(file, doc, "sources")
     sources = {key: _text(file, f"sources.{key}", value) for key, value in sources_table.items()}
