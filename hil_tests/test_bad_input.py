@@ -201,6 +201,7 @@ def agent_option(id: str, *args: str, expect: tuple[str, ...]) -> Case:
 MAPPING_FMU = re.search(r'(?m)^fmu\s*=\s*"([^"]+)"', MAPPING_PATH.read_text(encoding="utf-8"))
 MAPPING = MAPPING_PATH.read_text(encoding="utf-8").replace(MAPPING_FMU.group(1), str(MAPPING_PATH))
 
+NO_SUCH_CAN = "socketcan:fumenone0"
 CASES = [
     # What each did before it was refused here: NaN estimates with exit 0; a ZeroDivisionError; a 65 t
     # mass for a 9.5 t truck with exit 0; a crash; an error that blamed --plant; the same.
@@ -395,6 +396,17 @@ CASES = [
     bus_spec("unknown-transport", "carrier-pigeon:1", "unknown transport"),
     bus_spec("bad-group", "udp_multicast:300.1.1.1", "not an IPv4 address"),
     bus_spec("bad-port", "udp_multicast:239.74.1.1:99999", "port"),
+    # No SocketCAN in this kernel (no AF_CAN), or no such interface where there is: one line, not a
+    # traceback; the emulator opens the bus before its log, so nothing is left behind.
+    bus_spec("no-socketcan", NO_SUCH_CAN, "socketcan"),
+    Case(
+        "bus-spec-no-socketcan-emulator",
+        "fume-emulator",
+        ("run", "--bus", NO_SUCH_CAN, "--record", "{out}/r.blf", "--truth", "{out}/t.jsonl", "--no-zenoh"),
+        "",
+        (f"bus spec {NO_SUCH_CAN!r}",),
+        names_file=False,
+    ),
     Case(
         "zenoh-connect",
         "fume-agent",

@@ -196,18 +196,22 @@ def run(args: argparse.Namespace) -> int:
         plant = open_plant(args.plant)
     except ValueError as err:
         raise InputError("--plant", str(err)) from None
+    bus = None
     try:
         if scenario is not None:
             scenario.check_plant(plant.parameter_names)
-        session = open_session_from_args(args)  # bad endpoints fail here, before the log is started
+        # A bus that cannot open and bad endpoints fail here, before the log is started.
+        bus = None if args.afap else open_bus(args.bus)
+        session = open_session_from_args(args)
     except InputError:
         plant.close()
+        if bus is not None:
+            bus.shutdown()
         raise
     try:
         log = open_log_writer(args.record, background=args.afap) if args.record else None
     except ValueError as err:
         raise InputError("--record", str(err)) from None
-    bus = None if args.afap else open_bus(args.bus)
     frames = FrameSink(bus, log)
     truth = TruthSink(
         StreamPublisher(vehicle_id, "truth", session, args.truth),

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import errno
 import os
 import socket
 
 import can
 
 from fume_hil.bus import BusSpec, Transport, register
+from fume_hil.errors import InputError
 
 
 def _parse(rest: str) -> BusSpec:
@@ -22,8 +24,22 @@ def _available() -> bool:
 
 
 def _open(spec: BusSpec) -> can.BusABC:
-    # J1939 is classical CAN only (J1939-11/-14/-15), so FD stays off.
-    return can.Bus(interface="socketcan", channel=spec.channel, fd=False)
+    try:
+        # J1939 is classical CAN only (J1939-11/-14/-15), so FD stays off.
+        return can.Bus(interface="socketcan", channel=spec.channel, fd=False)
+    except OSError as err:
+        where = f"bus spec {str(spec)!r}"
+        if err.errno == errno.EAFNOSUPPORT:
+            raise InputError(
+                where, "this kernel has no SocketCAN (no AF_CAN): use udp_multicast, or a kernel with CAN"
+            ) from None
+        if err.errno == errno.ENODEV:
+            raise InputError(
+                where,
+                f"no CAN interface {spec.channel!r} (for a virtual one: ip link add dev {spec.channel} type "
+                f"vcan && ip link set up {spec.channel})",
+            ) from None
+        raise
 
 
 register(Transport("socketcan", _parse, _open, _available))
