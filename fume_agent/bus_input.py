@@ -15,7 +15,7 @@ from typing import BinaryIO
 import can
 
 from fume_hil.bus import Receiver, open_bus
-from fume_hil.errors import InputError
+from fume_hil.errors import InputError, regular_file
 
 READABLE_SUFFIXES = (".blf", ".asc", ".log", ".csv", ".mf4", ".trc")
 # What a damaged log makes a reader raise: the struct and zlib modules' errors are neither of the others.
@@ -63,8 +63,9 @@ def recorded_frames(path: Path) -> Iterator[can.Message]:
     """
     if path.suffix.lower() not in READABLE_SUFFIXES:
         raise InputError(str(path), f"unsupported bus log suffix (readable: {', '.join(READABLE_SUFFIXES)})")
-    if not path.is_file():
+    if not path.exists():
         raise InputError(str(path), "no such recording")
+    regular_file(path, "recording")
     if path.stat().st_size == 0:
         raise InputError(str(path), "cannot open recording (empty file)")
     if path.suffix.lower() == ".blf":

@@ -1,6 +1,7 @@
 """The one exception type that user-facing commands turn into a one-line message and exit status 2."""
 
 import json
+import stat
 from pathlib import Path
 from typing import Any
 
@@ -23,11 +24,36 @@ def read_json(path: Path, what: str) -> Any:
         raise InputError(str(path), f"not JSON ({err})") from None
 
 
-def read_text(path: Path, what: str, encoding: str = "utf-8") -> str:
-    """A user's text file, or an InputError naming it when it is missing, unreadable or not text."""
+# The largest text file a program reads whole (a 10-million-row cycle, 174 MB, took 3 GB to read).
+MAX_TEXT_BYTES = 64 * 1024 * 1024
+
+
+def regular_file(path: Path, what: str) -> None:
+    """An InputError naming ``path`` unless it is a regular file (a FIFO would hang the reader, a device
+    such as /dev/zero read without end)."""
     try:
-        return path.read_text(encoding=encoding)
+        mode = path.stat().st_mode
     except OSError as err:
         raise InputError(str(path), f"cannot read {what} ({err.strerror or err})") from None
+    if not stat.S_ISREG(mode):
+        kind = (
+            "a directory" if stat.S_ISDIR(mode) else "a FIFO" if stat.S_ISFIFO(mode) else "a device or socket"
+        )
+        raise InputError(str(path), f"cannot read {what} (not a regular file: {kind})")
+
+
+def read_text(path: Path, what: str, encoding: str = "utf-8") -> str:
+    """A user's text file, or an InputError naming it when it is missing, not a regular file, larger
+    than MAX_TEXT_BYTES, unreadable or not text."""
+    regular_file(path, what)
+    try:
+        with path.open("rb") as file:
+            data = file.read(MAX_TEXT_BYTES + 1)
+    except OSError as err:
+        raise InputError(str(path), f"cannot read {what} ({err.strerror or err})") from None
+    if len(data) > MAX_TEXT_BYTES:
+        raise InputError(str(path), f"cannot read {what} (larger than {MAX_TEXT_BYTES // 2**20} MiB)")
+    try:
+        return data.decode(encoding)
     except UnicodeDecodeError as err:
         raise InputError(str(path), f"cannot read {what} (not UTF-8 text: byte {err.start})") from None

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import os
 import re
 import subprocess
 import sys
@@ -27,6 +28,7 @@ import emulator.cli
 import fume_agent.cli
 import tools.cli
 from emulator.plant.builtin.build import build_fmu
+from fume_hil.errors import MAX_TEXT_BYTES
 
 PROGRAMS: dict[str, Callable[[list[str]], int]] = {
     "fume-emulator": emulator.cli.main,
@@ -45,6 +47,11 @@ def _set(toml: str, key: str, value: str) -> str:
     changed, count = re.subn(rf"(?m)^({re.escape(key)}\s*=\s*)[^#\n]*", rf"\g<1>{value}", toml, count=1)
     assert count == 1, key
     return changed
+
+
+def _touch(path: Path) -> Path:
+    path.touch()
+    return path
 
 
 def _blf(path: Path, frames: int = 400) -> None:
@@ -233,6 +240,12 @@ CASES = [
     cycle("negative-speed", CYCLE_HEADER + "0,0,0\n1,-1,0\n", ":3", "speed_mps", "negative"),
     cycle("impossible-speed", CYCLE_HEADER + "0,0,0\n1,88,0\n", ":3", "speed_mps", "beyond 50"),
     cycle("impossible-grade", CYCLE_HEADER + "0,0,0\n1,1,5\n", ":3", "grade", "beyond"),
+    cycle("fifo", os.mkfifo, "not a regular file", "FIFO"),  # read, it hung without a word
+    cycle("directory", Path.mkdir, "not a regular file", "directory"),
+    cycle("huge", lambda path: os.truncate(_touch(path), MAX_TEXT_BYTES + 1), "larger than 64 MiB"),
+    option("vehicle-device", "fume-emulator", ("run", "--vehicle", "/dev/zero"), "/dev/zero", "regular file"),
+    recording("directory", "log.blf", Path.mkdir, "not a regular file", "directory"),
+    recording("fifo", "log.asc", os.mkfifo, "not a regular file", "FIFO"),
     cycle("binary", b"\x00\x01\xff\xfe\x80" * 20, "not UTF-8"),
     vehicle("missing", None, "file"),
     vehicle("binary", b"\xff\xfe\x00garbage" * 8, "not UTF-8"),

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from emulator.plant.builtin.variables import BY_NAME, PARAMETER_NAMES
+from fume_hil.errors import InputError, read_text
 
 
 class ProfileError(ValueError):
@@ -71,11 +72,9 @@ def _read(name_or_path: str) -> tuple[str, str]:
     if "/" in name_or_path or name_or_path.endswith(".toml"):
         path = Path(name_or_path)
         try:
-            return str(path), path.read_text(encoding="utf-8")
-        except OSError as e:
-            raise ProfileError(str(path), "file", e.strerror or str(e)) from None
-        except UnicodeDecodeError as e:
-            raise ProfileError(str(path), "file", f"not UTF-8 text (byte {e.start})") from None
+            return str(path), read_text(path, "vehicle profile")
+        except InputError as err:
+            raise ProfileError(str(path), "file", err.problem) from None
     resource = resources.files(__name__) / f"{name_or_path}.toml"
     if not resource.is_file():
         known = sorted(f.name[:-5] for f in resources.files(__name__).iterdir() if f.name.endswith(".toml"))
