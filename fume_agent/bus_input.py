@@ -18,6 +18,7 @@ from fume_hil.bus import Receiver, open_bus
 from fume_hil.errors import InputError, regular_file
 
 READABLE_SUFFIXES = (".blf", ".asc", ".log", ".csv", ".mf4", ".trc")
+TEXT_SUFFIXES = (".asc", ".log", ".csv", ".trc")  # one frame per line, each line ended
 # What a damaged log makes a reader raise: the struct and zlib modules' errors are neither of the others.
 _DAMAGE = (ValueError, EOFError, IndexError, struct.error, zlib.error)
 
@@ -68,6 +69,9 @@ def recorded_frames(path: Path) -> Iterator[can.Message]:
     regular_file(path, "recording")
     if path.stat().st_size == 0:
         raise InputError(str(path), "cannot open recording (empty file)")
+    if path.suffix.lower() in TEXT_SUFFIXES and not _ends_a_line(path):
+        # Cut mid-line, the last frame may still parse, with fewer data bytes than were sent.
+        raise InputError(str(path), "recording is damaged: its last line is cut short (no line end)")
     if path.suffix.lower() == ".blf":
         try:
             file = path.open("rb")
@@ -84,6 +88,15 @@ def recorded_frames(path: Path) -> Iterator[can.Message]:
     except (OSError, *_DAMAGE) as err:
         raise InputError(str(path), f"cannot open recording ({err})") from None
     return _read_all(path, reader, reader)
+
+
+def _ends_a_line(path: Path) -> bool:
+    try:
+        with path.open("rb") as file:
+            file.seek(-1, 2)
+            return file.read(1) in (b"\n", b"\r")
+    except OSError as err:
+        raise InputError(str(path), f"cannot open recording ({err.strerror or err})") from None
 
 
 def _read_all(path: Path, frames: Iterable[can.Message], reader: can.MessageReader) -> Iterator[can.Message]:

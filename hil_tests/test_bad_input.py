@@ -71,6 +71,20 @@ def _truncated_blf(path: Path) -> None:
     path.write_bytes(data[: len(data) // 2])
 
 
+def _cut_text_log(path: Path) -> None:
+    """A real text log (python-can's writer for the suffix), cut in the middle of a line."""
+    full = path.with_name(f"full{path.suffix}")
+    with can.Logger(str(full)) as writer:
+        for k in range(400):
+            writer.on_message_received(
+                can.Message(timestamp=k * 0.1, arbitration_id=0x18FEF100, data=bytes(8), is_extended_id=True)
+            )
+    text = full.read_text()
+    full.unlink()
+    cut = text.index("\n", len(text) // 2) - 5  # within a frame's data bytes: the line still parses
+    path.write_text(text[:cut])
+
+
 def _recording_with_truth(truth: bytes) -> Callable[[Path], None]:
     def make(folder: Path) -> None:
         folder.mkdir()
@@ -347,6 +361,10 @@ CASES = [
         "date Mon\nbase hex\n0.1 1 xyz Rx d 8\n",
         "damaged",
     ),
+    # Cut mid-line, a text log's last frame parsed with fewer data bytes and the replay said nothing.
+    recording("truncated-log", "run.log", _cut_text_log, "damaged", "cut short"),
+    recording("truncated-asc", "run.asc", _cut_text_log, "damaged", "cut short"),
+    recording("truncated-csv", "run.csv", _cut_text_log, "damaged", "cut short"),
     recording("wrong-suffix", "run.txt", "x", "unsupported bus log suffix"),
     Case(
         "recording-folder-without-log",
