@@ -1,16 +1,19 @@
-"""Numeric command-line options that are refused at parse time when they are no number for their job.
+"""Command-line option values refused at parse time when they cannot do their job.
 
 ``type=`` callables for argparse: ``number(...)`` and ``integer(...)`` accept a finite value within the
-given bounds and raise argparse.ArgumentTypeError otherwise, so that ``--prior-mass-kg nan`` or
-``--seed -1`` end in one line naming the option (fume_hil.cli) instead of NaN estimates, a crash deep in
-the run, or an error that blames another option.
+given bounds, ``output_file`` a path a file can be written to; each raises argparse.ArgumentTypeError
+otherwise, so that ``--prior-mass-kg nan``, ``--seed -1`` or ``--record missing/x.blf`` end in one line
+naming the option (fume_hil.cli) instead of NaN estimates, a crash deep in the run (after it has run), or
+an error that blames another option.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 from collections.abc import Callable
+from pathlib import Path
 
 
 def number(
@@ -54,3 +57,17 @@ def _check(value: float, text: str, low: float | None, high: float | None, above
         raise argparse.ArgumentTypeError(f"{text} is below {low:g}")
     if high is not None and value > high:
         raise argparse.ArgumentTypeError(f"{text} is above {high:g}")
+
+
+def output_file(text: str) -> Path:
+    """A file to write: not a directory, in a folder that exists and may be written to (checked now, so
+    a run does not find out at its end, when it renames its temporary file into place)."""
+    path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is a directory, not a file")
+    folder = path.parent
+    if not folder.is_dir():
+        raise argparse.ArgumentTypeError(f"no folder {str(folder)!r} to write {path.name} into")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise argparse.ArgumentTypeError(f"folder {str(folder)!r} is not writable")
+    return path

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from fume_hil.atomic import commit, discard, partial_path
-from fume_hil.options import integer
+from fume_hil.options import integer, output_file
 
 TIMELINE = "time"
 FLUSH_EVERY = 512
@@ -31,7 +31,7 @@ def add_rerun_arguments(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group("rerun")
     mode = group.add_mutually_exclusive_group()
     mode.add_argument(
-        "--rerun-save", type=Path, metavar="FILE", help="save the run to a .rrd file (offscreen)"
+        "--rerun-save", type=output_file, metavar="FILE", help="save the run to a .rrd file (offscreen)"
     )
     mode.add_argument(
         "--rerun-connect", nargs="?", const="", metavar="ADDR", help="stream to a running Rerun viewer"

@@ -235,6 +235,30 @@ CASES = [
         ("run", "--bus", "virtual:x", "--duration", "nan", "--vehicle", "lmtv"),
         *("--duration", "not a finite number"),
     ),
+    # Output paths, checked before the run (issue 21, class 1): a missing folder was a traceback after
+    # start-up; a directory as --record ran the whole simulation, then crashed at the rename.
+    Case(
+        "output-record-folder-missing",
+        "fume-emulator",
+        ("run", "--afap", "--record", "{out}/missing/r.blf", "--no-zenoh"),
+        "",
+        ("--record", "no folder", "missing"),
+        names_file=False,
+    ),
+    Case(
+        "output-record-is-a-directory",
+        "fume-emulator",
+        ("run", "--afap", "--record", "{in}", "--no-zenoh"),
+        Path.mkdir,
+        ("--record", "is a directory"),
+        name="run.blf",
+    ),
+    agent_option(
+        "estimates-folder", "--estimates", "{out}/missing/e.jsonl", expect=("--estimates", "no folder")
+    ),
+    agent_option(
+        "checkpoint-folder", "--checkpoint", "{out}/missing/c.json", expect=("--checkpoint", "no folder")
+    ),
     option("seed", "fume-emulator", ("run", "--seed", "-1"), *("--seed", "-1 is below 0")),
     option("payload", "fume-emulator", ("run", "--payload-kg", "nan"), *("--payload-kg", "not a finite")),
     option("duration", "fume-emulator", ("run", "--duration", "0"), *("--duration", "0 is not above 0")),

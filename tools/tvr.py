@@ -18,7 +18,7 @@ import numpy as np
 
 from fume_agent.tvr import DEFAULT_ALPHA, DEFAULT_EPS, tvr_diff
 from fume_hil.errors import InputError, read_text
-from fume_hil.options import integer, number
+from fume_hil.options import integer, number, output_file
 from fume_hil.streams import AtomicTextFile
 
 LOG_SUFFIXES = (".blf", ".asc", ".log", ".mf4", ".trc")
@@ -31,7 +31,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--column", help="CSV: the column to differentiate (default: the second)")
     parser.add_argument("--time-column", help="CSV: the time column in seconds (default: the first)")
     parser.add_argument("--signal", default="CCVS1.WheelBasedVehicleSpeed", help="bus log: GROUP.SIGNAL")
-    parser.add_argument("--out", type=Path, help="output CSV (default: INPUT stem + .tvr.csv)")
+    parser.add_argument("--out", type=output_file, help="output CSV (default: INPUT stem + .tvr.csv)")
     parser.add_argument(
         "--alpha",
         type=number(above=0.0),

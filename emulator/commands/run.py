@@ -7,13 +7,12 @@ import json
 import signal
 import sys
 import time
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from fume_hil import atomic
 from fume_hil.errors import InputError
 from fume_hil.j1939.override import DEFAULT_LOAD_PGN, check_load_pgn
-from fume_hil.options import integer, number
+from fume_hil.options import integer, number, output_file
 from fume_hil.realtime import add_realtime_argument, apply_realtime
 from fume_hil.streams import StreamPublisher, add_zenoh_arguments, open_session_from_args
 from fume_hil.viz import RerunLog, add_rerun_arguments
@@ -54,12 +53,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--afap", action="store_true", help="as fast as possible, into --record (no live bus)"
     )
-    parser.add_argument("--record", type=Path, help="write the bus to a log (.blf, .asc, .log, .csv, .mf4)")
-    parser.add_argument("--truth", type=Path, help="write the truth stream to a JSON Lines file")
+    parser.add_argument(
+        "--record", type=output_file, help="write the bus to a log (.blf, .asc, .log, .csv, .mf4)"
+    )
+    parser.add_argument("--truth", type=output_file, help="write the truth stream to a JSON Lines file")
     parser.add_argument("--vehicle-id", help="zenoh vehicle id (default: the profile's id)")
     parser.add_argument("--quiet", action="store_true", help="no progress output")
     parser.add_argument(
-        "--summary-json", type=Path, help="write the run's figures (frames, load, lateness) as JSON"
+        "--summary-json", type=output_file, help="write the run's figures (frames, load, lateness) as JSON"
     )
     parser.add_argument(
         "--follow-advice",

@@ -22,7 +22,7 @@ from fume_agent.installations import Installation, load_installation, shipped
 from fume_agent.outputs import AdviceSink, EstimateSink, HealthSink, SecuritySink
 from fume_agent.sources import SourceWatch
 from fume_hil.errors import InputError
-from fume_hil.options import number
+from fume_hil.options import number, output_file
 from fume_hil.streams import StreamPublisher, add_zenoh_arguments, open_session_from_args
 from fume_hil.viz import RerunLog, add_rerun_arguments
 
@@ -50,10 +50,12 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
         help="read the installation (spec-sheet figures) from this TOML file instead of the shipped one",
     )
     parser.add_argument("--vehicle-id", help="zenoh vehicle id (default: the installation's name)")
-    parser.add_argument("--estimates", type=Path, help="write estimates to a JSON Lines file")
-    parser.add_argument("--advice", type=Path, help="write fuel-economy advice to a JSON Lines file")
+    parser.add_argument("--estimates", type=output_file, help="write estimates to a JSON Lines file")
+    parser.add_argument("--advice", type=output_file, help="write fuel-economy advice to a JSON Lines file")
     parser.add_argument(
-        "--health", type=Path, help="write health samples (alarms, residuals, DTCs) to a JSON Lines file"
+        "--health",
+        type=output_file,
+        help="write health samples (alarms, residuals, DTCs) to a JSON Lines file",
     )
     parser.add_argument(
         "--driveline-efficiency", type=number(0.5, 1.0), help="override the installation's value"
@@ -71,7 +73,7 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--checkpoint",
-        type=Path,
+        type=output_file,
         metavar="FILE",
         help="resume from what FILE says was learned (if it exists) and keep it up to date, once a second",
     )
@@ -96,13 +98,13 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--calibration-out",
-        type=Path,
+        type=output_file,
         metavar="FILE",
         help="write what this calibration drive learned to FILE at the end",
     )
     parser.add_argument(
         "--security",
-        type=Path,
+        type=output_file,
         metavar="FILE",
         help="write security reports (contested addresses, takeovers, interleaved streams, foreign TSC1, "
         "Request bursts) to a JSON Lines file",
