@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import datetime
 import io
+import math
 import struct
 import threading
 import zlib
@@ -19,6 +20,8 @@ from fume_hil.errors import InputError, regular_file
 
 READABLE_SUFFIXES = (".blf", ".asc", ".log", ".csv", ".mf4", ".trc")
 TEXT_SUFFIXES = (".asc", ".log", ".csv", ".trc")  # one frame per line, each line ended
+# Frames a logger stamped out of order by less than this (several channels, one clock) are not a reset.
+MAX_CLOCK_REVERSAL_S = 0.05
 # What a damaged log makes a reader raise: the struct and zlib modules' errors are neither of the others.
 _DAMAGE = (ValueError, EOFError, IndexError, struct.error, zlib.error)
 
@@ -82,12 +85,27 @@ def recorded_frames(path: Path) -> Iterator[can.Message]:
         except _DAMAGE as err:
             file.close()
             raise InputError(str(path), f"cannot open recording ({err})") from None
-        return _blf_frames(path, file, start)
+        return _in_time_order(path, _blf_frames(path, file, start))
     try:
         reader = can.LogReader(str(path))
     except (OSError, *_DAMAGE) as err:
         raise InputError(str(path), f"cannot open recording ({err})") from None
-    return _read_all(path, reader, reader)
+    return _in_time_order(path, _read_all(path, reader, reader))
+
+
+def _in_time_order(path: Path, frames: Iterator[can.Message]) -> Iterator[can.Message]:
+    """``frames``, refused where the recording's clock goes back (a clock reset: the agent, which judges
+    a recording as it would a live bus, would take all that follows for the past and estimate nothing)."""
+    latest = -math.inf
+    for index, frame in enumerate(frames):
+        if frame.timestamp < latest - MAX_CLOCK_REVERSAL_S:
+            raise InputError(
+                f"{path}: frame {index}",
+                f"the clock goes back {latest - frame.timestamp:.3f} s (from {latest:.3f} to "
+                f"{frame.timestamp:.3f}): split the recording where its clock was reset",
+            )
+        latest = max(latest, frame.timestamp)
+        yield frame
 
 
 def _ends_a_line(path: Path) -> bool:

@@ -85,6 +85,17 @@ def _cut_text_log(path: Path) -> None:
     path.write_text(text[:cut])
 
 
+def _clock_reset(path: Path) -> None:
+    """A real BLF log whose clock is set back an hour half-way (its second half was silently missing;
+    BLF counts ticks from the first frame, so the reset reads as a step back to the start)."""
+    with can.BLFWriter(str(path)) as writer:
+        for k in range(400):
+            t = 3600.0 + k * 0.1 - (3600.0 if k >= 200 else 0.0)
+            writer.on_message_received(
+                can.Message(timestamp=t, arbitration_id=0x18FEF100, data=bytes(8), is_extended_id=True)
+            )
+
+
 def _recording_with_truth(truth: bytes) -> Callable[[Path], None]:
     def make(folder: Path) -> None:
         folder.mkdir()
@@ -389,6 +400,7 @@ CASES = [
     recording("truncated-log", "run.log", _cut_text_log, "damaged", "cut short"),
     recording("truncated-asc", "run.asc", _cut_text_log, "damaged", "cut short"),
     recording("truncated-csv", "run.csv", _cut_text_log, "damaged", "cut short"),
+    recording("clock-reset", "run.blf", _clock_reset, "frame 200", "clock goes back", "split"),
     recording("wrong-suffix", "run.txt", "x", "unsupported bus log suffix"),
     Case(
         "recording-folder-without-log",
