@@ -17,6 +17,7 @@ import argparse
 import json
 import math
 import re
+import sys
 import threading
 import time
 from collections import Counter, defaultdict
@@ -27,6 +28,7 @@ from typing import Any
 
 from fume_hil.atomic import AtomicTextFile
 from fume_hil.errors import InputError, read_text
+from fume_hil.secure_zenoh import PASSWORD_PLACEHOLDER
 
 KINDS = ("truth", "estimate", "health", "advice", "security")
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
@@ -141,6 +143,13 @@ def load_zenoh_config(path: Path) -> Any:
     except zenoh.ZError as err:
         raise InputError(str(path), f"not a zenoh configuration ({_one_line(err)})") from None
     config.insert_json5("scouting/multicast/enabled", "false")
+    if json.loads(config.get_json("transport/auth/usrpwd/password")) == PASSWORD_PLACEHOLDER:
+        # Still a working configuration on a bench, but anyone who has read this repository can log in.
+        print(
+            f"warning: {path}: the shipped placeholder password is in use; set each user's own "
+            "(fume_hil/secure_zenoh/README.md)",
+            file=sys.stderr,
+        )
     dictionary = json.loads(config.get_json("transport/auth/usrpwd/dictionary_file"))
     if dictionary and not Path(dictionary).is_absolute():
         absolute = path.resolve().parent / dictionary

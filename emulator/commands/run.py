@@ -23,6 +23,13 @@ if TYPE_CHECKING:
     from emulator.runner import RunSettings
 
 
+# The default zenoh session is open: on a bench that is the point, but then advice is whatever anyone sends.
+OPEN_ADVICE_WARNING = (
+    "fume-emulator: warning: --follow-advice on an open zenoh session: any process that reaches it can "
+    "steer the driver (the secure configuration: --zenoh-config, fume_hil/secure_zenoh/README.md)"
+)
+
+
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("run", help="run the emulator", description=__doc__)
     parser.add_argument("--vehicle", default="lmtv", help="vehicle profile name or .toml path (default lmtv)")
@@ -220,6 +227,8 @@ def run(args: argparse.Namespace) -> int:
         wall_clock=not args.afap,
     )
     advice = AdviceListener(session, vehicle_id) if args.follow_advice and session is not None else None
+    if advice is not None and args.zenoh_config is None:
+        print(OPEN_ADVICE_WARNING, file=sys.stderr)
     run_info = _serve_run_info(session, vehicle_id, args, settings) if session is not None else None
     signal.signal(signal.SIGTERM, _raise_interrupt)
     if not args.quiet:

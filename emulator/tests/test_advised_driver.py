@@ -69,3 +69,16 @@ def test_advice_the_driver_cannot_act_on_is_ignored():
         ):
             assert apply_advice(driver, sample) is None
         assert not driver.advised
+
+
+def test_following_advice_on_an_open_session_is_warned_of(capsys):
+    """The default zenoh session is open (issue 21): a run that acts on advice from it says so, once."""
+    from emulator.cli import main
+    from emulator.commands.run import OPEN_ADVICE_WARNING
+    from tools.processes import free_tcp_port
+
+    args = ["run", "--follow-advice", "--bus", "virtual:open-advice", "--duration", "0.2", "--quiet"]
+    listen, nobody = free_tcp_port(), free_tcp_port()
+    args += ["--zenoh-listen", f"tcp/127.0.0.1:{listen}", "--zenoh-connect", f"tcp/127.0.0.1:{nobody}"]
+    assert main(args) == 0
+    assert capsys.readouterr().err.splitlines().count(OPEN_ADVICE_WARNING) == 1

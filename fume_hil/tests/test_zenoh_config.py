@@ -9,7 +9,7 @@ import sys
 import pytest
 
 from fume_hil.errors import InputError
-from fume_hil.secure_zenoh import ROLES, config_path
+from fume_hil.secure_zenoh import PASSWORD_PLACEHOLDER, ROLES, config_path
 from fume_hil.streams import load_zenoh_config
 
 
@@ -19,6 +19,17 @@ def test_shipped_files_load_with_scouting_off(name):
     assert json.loads(config.get_json("scouting/multicast/enabled")) is False
     expected_mode = "router" if name == "router" else "client"
     assert json.loads(config.get_json("mode")) == expected_mode
+
+
+def test_the_shipped_placeholder_password_is_warned_of_and_a_real_one_is_not(tmp_path, capsys):
+    load_zenoh_config(config_path("agent"))
+    warning = capsys.readouterr().err.strip().splitlines()
+    assert len(warning) == 1 and "placeholder password" in warning[0] and "agent.json5" in warning[0]
+    own = tmp_path / "agent.json5"
+    own.write_text(config_path("agent").read_text().replace(PASSWORD_PLACEHOLDER, "3f9a0c51e2"))
+    load_zenoh_config(own)
+    load_zenoh_config(config_path("router"))  # no password of its own: the users' are in its dictionary
+    assert capsys.readouterr().err == ""
 
 
 def test_password_dictionary_is_read_beside_the_file(tmp_path):
