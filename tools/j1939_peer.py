@@ -19,8 +19,6 @@ import struct
 import sys
 import time
 
-from fume_hil.options import number
-
 SOL_CAN_J1939 = 100 + socket.CAN_J1939  # SOL_CAN_BASE + CAN_J1939; Python does not export it
 MAX_TP_MESSAGE = 1785  # the transport protocol's largest message (255 packets of 7 bytes)
 POLL_S = 0.2
@@ -64,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("interface")
     parser.add_argument("out", help="JSON Lines file to write")
-    parser.add_argument("--duration", type=number(above=0.0), help="stop after this many seconds")
+    parser.add_argument("--duration", type=float, help="stop after this many seconds")
     args = parser.parse_args(argv)
     stopping = []
     for signum in (signal.SIGTERM, signal.SIGINT):
