@@ -18,7 +18,9 @@ ARGS = ("--payload-kg", "1500", "--seed", "7")
 CYCLE = "vecto_regional"
 LEARN_S = 10.0  # of valid excitation before the emulator is killed: the mass has moved off the prior
 MASS_KEPT_PCT = 1.0  # the mass after a restart against the one before the kill
-MASS_AGAIN_S = 5.0  # from the agent's restart to its first mass estimate
+# From the agent's restart to its first mass estimate: issue 21's floor (measured 1.12-1.15 s: the resumed
+# mass is published at the first group heard, before the signal chain has a sample).
+MASS_AGAIN_S = 2.0
 RECORD_S = 3.0  # of the emulator's truth and frames recorded before the recorder is killed
 
 
