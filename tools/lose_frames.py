@@ -17,17 +17,16 @@ import can
 
 from fume_agent.bus_input import READABLE_SUFFIXES, recorded_frames
 from fume_hil.errors import InputError
-from fume_hil.options import integer, number
+from fume_hil.options import integer
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("lose-frames", help="copy a bus log, dropping frames", description=__doc__)
     parser.add_argument("log", type=Path, help="bus log to read (.blf, .asc, .log, ...)")
     parser.add_argument("out", type=Path, help="bus log to write (the writer is chosen by suffix)")
-    parser.add_argument(
-        "--share", type=number(0.0), default=0.05, help="share of frames to drop (default 0.05)"
-    )
-    parser.add_argument("--burst", type=integer(1), default=1, help="frames dropped together (default 1)")
+    # lose_frames() checks the share and the burst itself (it is called from code too).
+    parser.add_argument("--share", type=float, default=0.05, help="share of frames to drop (default 0.05)")
+    parser.add_argument("--burst", type=int, default=1, help="frames dropped together (default 1)")
     parser.add_argument("--seed", type=integer(0), default=0, help="random seed (default 0)")
     parser.add_argument("--quiet", action="store_true")
     parser.set_defaults(func=run)

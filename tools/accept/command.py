@@ -51,7 +51,6 @@ def _cores() -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-
     suite = load_suite(args.suite, args.realism)
     jobs = min(args.jobs or _cores(), _cores())
     out = args.out or Path("runs/accept") / suite.name
