@@ -10,8 +10,9 @@ from typing import Any
 
 import can
 
-from fume_hil.atomic import commit, discard, partial_path
+from fume_hil.atomic import begin, commit, discard, partial_path
 from fume_hil.can_bits import extended_frame_bits
+from fume_hil.errors import OutputError
 from fume_hil.streams import StreamPublisher
 from fume_hil.viz import RerunLog
 
@@ -22,19 +23,33 @@ def _message(timestamp: float, arbitration_id: int, data: bytes) -> can.Message:
     return can.Message(timestamp=timestamp, arbitration_id=arbitration_id, data=data, is_extended_id=True)
 
 
+def _cannot_write(path: Path, err: OSError) -> OutputError:
+    return OutputError(str(path), f"cannot write ({err.strerror or err}); the run stopped there")
+
+
 class LogWriter:
     """A python-can writer chosen by suffix, as ``can.Logger`` does, in this process; the log is written
-    under a temporary name and put in place by ``stop`` (removed when the run did not complete)."""
+    under a temporary name and put in place by ``stop`` (removed when the run did not complete). A write
+    that fails (a full disk) raises ``OutputError``."""
 
     def __init__(self, path: Path) -> None:
         self._path = path
-        self._logger = can.Logger(str(partial_path(path)))
+        self._logger = can.Logger(str(begin(path)))
 
     def write(self, timestamp: float, arbitration_id: int, data: bytes) -> None:
-        self._logger.on_message_received(_message(timestamp, arbitration_id, data))
+        try:
+            self._logger.on_message_received(_message(timestamp, arbitration_id, data))
+        except OSError as err:
+            raise _cannot_write(self._path, err) from None
 
     def stop(self, complete: bool = True) -> None:
-        self._logger.stop()
+        try:
+            self._logger.stop()
+        except OSError as err:
+            discard(partial_path(self._path))
+            if complete:
+                raise _cannot_write(self._path, err) from None
+            return
         if complete:
             commit(partial_path(self._path), self._path)
         else:
@@ -47,6 +62,8 @@ class BackgroundLogWriter:
     In an as-fast-as-possible run, building and writing log records is a third of the work while
     the machine's second core idles. If the emulator dies, the writer sees the pipe close and
     finishes the file with what it was sent, left under its temporary name (the run never completed).
+    If the writer cannot write (a full disk), it says why on its status pipe and ends; the next batch
+    sent, or ``stop``, raises that as ``OutputError``.
     """
 
     BATCH = 4096
@@ -55,34 +72,56 @@ class BackgroundLogWriter:
         context = multiprocessing.get_context("spawn")  # no fork of a process that runs zenoh and an FMU
         self._path = path
         self._receiver, self._sender = context.Pipe(duplex=False)
-        partial = str(partial_path(path))
-        self._process = context.Process(target=_write_batches, args=(partial, self._receiver), daemon=True)
+        self._status, status = context.Pipe(duplex=False)
+        partial = str(begin(path))
+        self._process = context.Process(
+            target=_write_batches, args=(partial, self._receiver, status), daemon=True
+        )
         self._process.start()
         self._batch: list[tuple[float, int, bytes]] = []
 
     def write(self, timestamp: float, arbitration_id: int, data: bytes) -> None:
         self._batch.append((timestamp, arbitration_id, data))
         if len(self._batch) >= self.BATCH:
-            self._sender.send(self._batch)
+            self._send(self._batch)
             self._batch = []
 
+    def _send(self, batch: list[tuple[float, int, bytes]] | None) -> None:
+        try:
+            self._sender.send(batch)
+        except OSError:  # the writer ended: it says why
+            self._process.join()
+            self._failed()
+
+    def _failed(self) -> None:
+        discard(partial_path(self._path))
+        problem = self._status.recv() if self._status.poll() else f"exit status {self._process.exitcode}"
+        raise OutputError(str(self._path), f"cannot write ({problem}); the run stopped there")
+
     def stop(self, complete: bool = True) -> None:
-        if self._batch:
-            self._sender.send(self._batch)
-            self._batch = []
-        self._sender.send(None)
-        self._sender.close()
-        self._process.join()
-        if self._process.exitcode != 0:
-            discard(partial_path(self._path))
-            raise RuntimeError(f"the bus log writer failed (exit status {self._process.exitcode})")
+        """Raises the writer's ``OutputError`` only when the run would otherwise have completed."""
+        try:
+            if self._batch:
+                self._send(self._batch)
+                self._batch = []
+            self._send(None)
+            self._sender.close()
+            self._process.join()
+            if self._process.exitcode != 0:
+                self._failed()
+        except OutputError:
+            if complete:
+                raise
+            return
         if complete:
             commit(partial_path(self._path), self._path)
         else:
             discard(partial_path(self._path))
 
 
-def _write_batches(path: str, batches: multiprocessing.connection.Connection) -> None:
+def _write_batches(
+    path: str, batches: multiprocessing.connection.Connection, status: multiprocessing.connection.Connection
+) -> None:
     writer = can.Logger(path)  # the temporary name: the parent renames it once the writer is done
     try:
         while True:
@@ -94,8 +133,10 @@ def _write_batches(path: str, batches: multiprocessing.connection.Connection) ->
                 break
             for timestamp, arbitration_id, data in batch:
                 writer.on_message_received(_message(timestamp, arbitration_id, data))
-    finally:
         writer.stop()
+    except OSError as err:
+        status.send(err.strerror or str(err))
+        raise SystemExit(1) from None
 
 
 def open_log_writer(path: Path, background: bool = False) -> LogWriter | BackgroundLogWriter:

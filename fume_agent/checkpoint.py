@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import os
 import threading
+from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -167,9 +168,13 @@ class CheckpointWriter:
     """Writes the newest submitted checkpoint in a thread of its own, so the live loop never waits on
     the disk; a checkpoint submitted while one is being written replaces any still waiting."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, on_failure: Callable[[str], None] | None = None) -> None:
+        """``on_failure``: told in one line, once until a write succeeds again, that one failed (a full
+        disk); the last checkpoint written stays in place and the next one is tried."""
         self.path = path
         self.written = 0
+        self.failure: str | None = None  # why the newest write failed; None once one succeeds
+        self._on_failure = on_failure
         self._pending: dict[str, Any] | None = None
         self._wake = threading.Condition()
         self._closing = False
@@ -189,7 +194,14 @@ class CheckpointWriter:
                 body, self._pending = self._pending, None
                 if body is None:
                     return
-            write_atomically(self.path, body)
+            try:
+                write_atomically(self.path, body)
+            except OSError as err:
+                if self.failure is None and self._on_failure is not None:
+                    self._on_failure(f"checkpoint {self.path}: cannot write ({err.strerror or err})")
+                self.failure = f"checkpoint {self.path}: cannot write ({err.strerror or err})"
+                continue
+            self.failure = None
             self.written += 1
 
     def close(self) -> None:

@@ -23,8 +23,9 @@ class _OneLineParser(argparse.ArgumentParser):
 def run_commands(prog: str, description: str, commands: Sequence[ModuleType], argv: list[str] | None) -> int:
     """Each module in ``commands`` adds its subparser (``add_parser(subparsers)``, setting ``func``); the
     chosen one runs. An option the parser refuses, or an ``InputError`` the command raises, becomes one
-    line, ``<prog>: error: <where>: <problem>``, and exit status 2."""
-    from fume_hil.errors import InputError
+    line, ``<prog>: error: <where>: <problem>``, and exit status 2; an ``OutputError`` (a write that
+    failed during the run) the same line and exit status 1."""
+    from fume_hil.errors import InputError, OutputError
 
     parser = _OneLineParser(prog=prog, description=description)
     subparsers = parser.add_subparsers(dest="command", required=True)
@@ -40,3 +41,6 @@ def run_commands(prog: str, description: str, commands: Sequence[ModuleType], ar
     except InputError as err:
         print(f"{prog}: error: {err}", file=sys.stderr)
         return 2
+    except OutputError as err:
+        print(f"{prog}: error: {err}", file=sys.stderr)
+        return 1

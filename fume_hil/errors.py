@@ -1,4 +1,5 @@
-"""The one exception type that user-facing commands turn into a one-line message and exit status 2."""
+"""The exception types that user-facing commands turn into one line: bad input (exit status 2) and an
+output that could not be written during the run (exit status 1)."""
 
 import json
 import stat
@@ -13,6 +14,19 @@ class InputError(ValueError):
         super().__init__(f"{where}: {problem}")
         self.where = where
         self.problem = problem
+
+
+class OutputError(OSError):
+    """An output that failed during the run (a full disk): ``str(err)`` is the whole one-line message,
+    naming the file and what was kept of it."""
+
+    def __init__(self, where: str, problem: str) -> None:
+        super().__init__(f"{where}: {problem}")
+        self.where = where
+        self.problem = problem
+
+    def __str__(self) -> str:
+        return f"{self.where}: {self.problem}"
 
 
 def read_json(path: Path, what: str) -> Any:

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from fume_hil.atomic import AtomicTextFile
-from fume_hil.errors import InputError, read_text
+from fume_hil.errors import InputError, OutputError, read_text
 from fume_hil.secure_zenoh import PASSWORD_PLACEHOLDER
 
 KINDS = ("truth", "estimate", "health", "advice", "security")
@@ -190,9 +190,19 @@ def open_session_from_args(args: argparse.Namespace) -> Any | None:
 
 
 class StreamPublisher:
-    """Publishes samples of one kind for one vehicle, to zenoh and/or a JSON Lines file."""
+    """Publishes samples of one kind for one vehicle, to zenoh and/or a JSON Lines file.
 
-    def __init__(self, vehicle_id: str, kind: str, session: Any | None = None, jsonl: Path | None = None):
+    When the file cannot be written (a full disk), ``on_output_error`` is told once and the samples go
+    on to zenoh alone; without it the ``OutputError`` is raised (the run stops)."""
+
+    def __init__(
+        self,
+        vehicle_id: str,
+        kind: str,
+        session: Any | None = None,
+        jsonl: Path | None = None,
+        on_output_error: Callable[[OutputError], None] | None = None,
+    ):
         if kind not in KINDS:
             raise ValueError(f"unknown stream kind {kind!r}")
         self.vehicle_id = vehicle_id
@@ -201,6 +211,7 @@ class StreamPublisher:
         self._publishers: dict[str, Any] = {}
         self._seq: defaultdict[str, int] = defaultdict(int)
         self._file = AtomicTextFile(jsonl) if jsonl else None
+        self._on_output_error = on_output_error
         self.published = 0
 
     @property
@@ -222,8 +233,21 @@ class StreamPublisher:
                 self._publishers[name] = publisher
             publisher.put(line)
         if self._file is not None:
-            self._file.write_line(line)
+            self._to_file(self._file.write_line, line)
         return sample
+
+    def _to_file(self, write: Callable[..., None], *line: str) -> None:
+        try:
+            write(*line)
+        except OutputError as err:
+            self._file = None
+            if self._on_output_error is None:
+                raise
+            self._on_output_error(err)
+
+    def flush(self) -> None:
+        if self._file is not None:
+            self._to_file(self._file.flush)
 
     def close(self, complete: bool = True) -> None:
         """``complete=False``: the run failed, so the file is removed rather than put in place."""
@@ -232,7 +256,7 @@ class StreamPublisher:
         self._publishers.clear()
         if self._file is not None:
             if complete:
-                self._file.close()
+                self._to_file(self._file.close)
             else:
                 self._file.discard()
 

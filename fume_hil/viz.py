@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fume_hil.atomic import commit, discard, partial_path
+from fume_hil.atomic import begin, commit, discard, partial_path
 from fume_hil.options import integer, output_file
 
 TIMELINE = "time"
@@ -81,7 +81,7 @@ class RerunLog:
         log = cls(recording)
         if args.rerun_save:
             log._save_to = args.rerun_save
-            recording.save(str(partial_path(args.rerun_save)))  # renamed into place by close()
+            recording.save(str(begin(args.rerun_save)))  # renamed into place by close()
         elif args.rerun_connect is not None:
             recording.connect_grpc(args.rerun_connect or None)
         else:

@@ -125,6 +125,13 @@ def test_emulator_then_agent_killed_mid_run(bench, hub, tmp_path):
     assert _before(hub.samples("estimate", "mass_kg"), killed_at)  # the first agent did publish
 
 
+def _partial(folder, name: str, pid: int | None = None):
+    """The temporary file a recorder writes ``name`` under (``bus.part-<pid>.blf``), or None yet."""
+    stem, suffix = name.split(".")
+    found = sorted(folder.glob(f"{stem}.part-{'*' if pid is None else pid}.{suffix}"))
+    return found[0] if found else None
+
+
 def _readable_frames(log) -> list:
     """The frames of a log cut short, up to where it stops being readable."""
     frames = []
@@ -140,18 +147,18 @@ def test_recorder_killed_leaves_its_files_readable_to_the_last_second(bench, tmp
     recorder_args += ["--zenoh-listen", bench.zenoh_endpoint, "--zenoh-connect", bench.zenoh_endpoint]
     recorder = spawn("tools.cli", recorder_args, log=tmp_path / "record.log")
     try:
-        _wait((folder / "bus.part.blf").exists, 30, "the recorder to start")
+        _wait(lambda: _partial(folder, "bus.blf"), 30, "the recorder to start")
         emulator_run = bench.emulator_args(30.0, "--quiet")
         with running("emulator.cli", emulator_run, log=tmp_path / "emulator.log"):
             started_at = time.time()
             # Killed once both the frames and the truth have been flowing a while.
-            _wait((folder / "truth.part.jsonl").exists, 60, "the first truth sample")
+            _wait(lambda: _partial(folder, "truth.jsonl"), 60, "the first truth sample")
             time.sleep(RECORD_S)
             killed_at = _sigkill(recorder)
     finally:
         stop(recorder)
-    frames = _readable_frames(folder / "bus.part.blf")
-    lines = (folder / "truth.part.jsonl").read_text().splitlines()
+    frames = _readable_frames(_partial(folder, "bus.blf", recorder.pid))
+    lines = _partial(folder, "truth.jsonl", recorder.pid).read_text().splitlines()
     truth = []
     for number, line in enumerate(lines, 1):
         try:

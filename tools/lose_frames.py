@@ -9,6 +9,7 @@ The copy is written under a temporary name and renamed into place.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import random
 import sys
 from pathlib import Path
@@ -16,7 +17,8 @@ from pathlib import Path
 import can
 
 from fume_agent.bus_input import READABLE_SUFFIXES, recorded_frames
-from fume_hil.errors import InputError
+from fume_hil.atomic import begin
+from fume_hil.errors import InputError, OutputError
 from fume_hil.options import integer
 
 
@@ -42,7 +44,7 @@ def lose_frames(log: Path, out: Path, share: float, burst: int = 1, seed: int = 
         raise InputError(str(out), f"unsupported bus log suffix (writable: {', '.join(READABLE_SUFFIXES)})")
     frames = recorded_frames(log)
     rng = random.Random(seed)
-    partial = out.with_name(f"{out.stem}.part{out.suffix}")  # python-can picks the writer by the last suffix
+    partial = begin(out)
     read = kept = dropping = 0
     writer = can.Logger(str(partial))
     try:
@@ -55,11 +57,14 @@ def lose_frames(log: Path, out: Path, share: float, burst: int = 1, seed: int = 
                 continue
             writer.on_message_received(frame)
             kept += 1
-    except BaseException:
         writer.stop()
+    except BaseException as err:
+        with contextlib.suppress(OSError):
+            writer.stop()
         partial.unlink(missing_ok=True)
+        if isinstance(err, OSError):  # a full disk
+            raise OutputError(str(out), f"cannot write ({err.strerror or err})") from None
         raise
-    writer.stop()
     partial.replace(out)
     return read, kept
 

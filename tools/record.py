@@ -5,8 +5,9 @@ reports them, bus, start and end, versions).
 Every file is written under a temporary name and renamed into place when the recording stops (at
 ``--duration``, SIGINT or SIGTERM), so a folder never holds a half-written file under its final name.
 What is buffered goes to the files every FLUSH_INTERVAL_S: a recorder killed outright (SIGKILL, power)
-leaves ``bus.part.<format>`` and ``*.part.jsonl`` readable up to the last second (MF4 excepted: asammdf
-writes its file at the end).
+leaves ``bus.part-<pid>.<format>`` and ``*.part-<pid>.jsonl`` readable up to the last second (MF4
+excepted: asammdf writes its file at the end). A file that cannot be written (a full disk) stops the
+recording with one line and exit status 1; what was written stays under the temporary names.
 """
 
 from __future__ import annotations
@@ -28,8 +29,8 @@ from typing import Any
 
 import can
 
-from fume_hil.atomic import AtomicTextFile, partial_path
-from fume_hil.errors import InputError
+from fume_hil.atomic import AtomicTextFile, begin
+from fume_hil.errors import InputError, OutputError
 from fume_hil.options import number
 from fume_hil.streams import (
     Sample,
@@ -94,6 +95,7 @@ class _Streams:
         self.vehicles: set[str] = set()
         self.malformed = 0
         self.gaps = SequenceGaps()
+        self.failed: OutputError | None = None  # the first file that could not be written
 
     def receive(self, zsample: Any) -> None:
         parts = str(zsample.key_expr).split("/")
@@ -108,23 +110,44 @@ class _Streams:
                 self.malformed += 1
             return
         with self._lock:
+            if self.failed is not None:
+                return
             self.gaps.observe(f"{parts[1]}/{kind}/{sample.name}", sample.seq)
-            file = self._files.get(kind)
-            if file is None:
-                file = self._files[kind] = AtomicTextFile(self._folder / STREAM_FILES[kind])
-            file.write_line(line)
+            try:
+                file = self._files.get(kind)
+                if file is None:
+                    file = self._files[kind] = AtomicTextFile(self._folder / STREAM_FILES[kind])
+                file.write_line(line)
+            except OSError as err:  # an OutputError, or the file could not be created
+                self.failed = _output_error(self._folder / STREAM_FILES[kind], err)
+                return
             self.counts[kind] += 1
             self.vehicles.add(parts[1])
 
     def flush(self) -> None:
         with self._lock:
             for file in self._files.values():
-                file.flush()
+                try:
+                    file.flush()
+                except OutputError as err:
+                    self.failed = self.failed or err
+        if self.failed is not None:
+            raise self.failed
 
-    def close(self) -> None:
+    def close(self, complete: bool = True) -> None:
+        """``complete=False`` (a write failed): every file stays under its temporary name."""
         with self._lock:
             for file in self._files.values():
-                file.close()
+                if complete:
+                    file.close()
+                else:
+                    file.keep()
+
+
+def _output_error(path: Path, err: OSError) -> OutputError:
+    if isinstance(err, OutputError):
+        return err
+    return OutputError(str(path), f"cannot write ({err.strerror or err})")
 
 
 def _flush_log(writer: can.io.generic.MessageWriter) -> None:
@@ -199,11 +222,12 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGINT, request_stop)
     args.out.mkdir(parents=True, exist_ok=True)
     log_path = args.out / f"bus.{args.format}"
-    partial = partial_path(log_path)
+    partial = begin(log_path)
     streams = _Streams(args.out)
     session = subscriber = None
     frames = 0
     started = time.time()
+    complete = False
     try:
         session = open_session_from_args(args)
         if session is not None:
@@ -218,23 +242,33 @@ def run(args: argparse.Namespace) -> int:
             while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
                 run_info.poll()
                 frame = receiver.recv(0.1)
-                if frame is not None:
-                    writer.on_message_received(frame)
-                    frames += 1
-                if time.monotonic() - flushed_at >= FLUSH_INTERVAL_S:
-                    flushed_at = time.monotonic()
-                    _flush_log(writer)
-                    streams.flush()
+                try:
+                    if frame is not None:
+                        writer.on_message_received(frame)
+                        frames += 1
+                    if time.monotonic() - flushed_at >= FLUSH_INTERVAL_S:
+                        flushed_at = time.monotonic()
+                        _flush_log(writer)
+                except OSError as err:
+                    raise _output_error(log_path, err) from None
+                streams.flush()
+            complete = True
         finally:
-            writer.stop()
-            partial.replace(log_path)
+            try:
+                writer.stop()
+            except OSError as err:
+                complete = False
+                raise _output_error(log_path, err) from None
+            finally:
+                if complete:
+                    partial.replace(log_path)
     finally:
         bus.shutdown()
         if subscriber is not None:
             subscriber.undeclare()
         if session is not None:
             session.close()
-        streams.close()
+        streams.close(complete and streams.failed is None)
     ended = time.time()
     metadata = {
         "vehicle_id": args.vehicle_id,

@@ -2,6 +2,7 @@
 place when the run completes, removed when it failed."""
 
 import argparse
+import os
 
 import pytest
 
@@ -12,7 +13,8 @@ from fume_hil.viz import RerunLog
 
 
 def _names(folder):
-    return sorted(path.name for path in folder.iterdir())
+    """The folder's file names, this process's temporary ones shown as ``<stem>.part.<suffix>``."""
+    return sorted(path.name.replace(f".part-{os.getpid()}.", ".part.") for path in folder.iterdir())
 
 
 @pytest.mark.parametrize("writer_class", [LogWriter, BackgroundLogWriter])

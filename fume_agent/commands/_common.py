@@ -227,21 +227,19 @@ class AgentRun:
         self._own_rerun = rerun is None
         if rerun is None:
             rerun = RerunLog.from_args(args, "fume_agent", recording_id=f"{args.vehicle_id}-{run_name}")
-        self.sink = EstimateSink(
-            StreamPublisher(args.vehicle_id, "estimate", self.session, args.estimates), rerun
-        )
-        self.advice = AdviceSink(
-            StreamPublisher(args.vehicle_id, "advice", self.session, args.advice),
-            self.sink.rerun,
-            quiet=args.quiet,
-        )
-        self.health_sink = HealthSink(
-            StreamPublisher(args.vehicle_id, "health", self.session, args.health), self.sink.rerun
-        )
+        # Outputs that stopped (a full disk): live, the agent goes on without them and exits 1 at the end;
+        # a replay stops at the first (the OutputError).
+        self.stopped: list[str] = []
+        stopped = self._output_stopped if live else None
+
+        def publisher(kind: str, path: Path | None) -> StreamPublisher:
+            return StreamPublisher(args.vehicle_id, kind, self.session, path, on_output_error=stopped)
+
+        self.sink = EstimateSink(publisher("estimate", args.estimates), rerun)
+        self.advice = AdviceSink(publisher("advice", args.advice), self.sink.rerun, quiet=args.quiet)
+        self.health_sink = HealthSink(publisher("health", args.health), self.sink.rerun)
         self.security_sink = SecuritySink(
-            StreamPublisher(args.vehicle_id, "security", self.session, args.security),
-            self.sink.rerun,
-            quiet=args.quiet,
+            publisher("security", args.security), self.sink.rerun, quiet=args.quiet
         )
         self.chain = AgentChain(config, self.sink, self.advice, self.health_sink, self.security_sink)
         self.decoder, self.pipeline = self.chain.decoder, self.chain.pipeline
@@ -259,9 +257,20 @@ class AgentRun:
             if not self.quiet:
                 print(f"resumed from {args.checkpoint}", file=sys.stderr)
         if args.checkpoint is not None:
-            self.checkpoints = CheckpointWriter(args.checkpoint)
+            self.checkpoints = CheckpointWriter(args.checkpoint, on_failure=self._checkpoint_failed)
         self.identity = identity
         self._identity_pending = identity is not None
+
+    def _output_stopped(self, err: OSError) -> None:
+        """Said once per output, the moment it stops; estimates go on on zenoh."""
+        self.stopped.append(str(err))
+        on = " on zenoh" if self.session is not None else ""
+        print(f"fume-agent: error: {err}; the agent goes on{on} without it", file=sys.stderr, flush=True)
+
+    @staticmethod
+    def _checkpoint_failed(problem: str) -> None:
+        message = f"fume-agent: error: {problem}; the last one written stays, the next is tried in a second"
+        print(message, file=sys.stderr, flush=True)
 
     def identified(self, identity: Check) -> None:
         """The check, heard beside the run (identify_alongside): published with the next frame."""
@@ -348,6 +357,14 @@ class AgentRun:
             return
         calibration_file.save(self.calibration_out, learned, self.vehicle)
 
+    def exit_status(self) -> int:
+        """1 when an output stopped during the run (each said when it happened), else 0."""
+        if not self.stopped:
+            return 0
+        stopped = "; ".join(self.stopped)
+        print(f"fume-agent: error: {len(self.stopped)} output(s) stopped: {stopped}", file=sys.stderr)
+        return 1
+
     def close(self, complete: bool = True) -> None:
         """``complete=False`` (the input turned out bad half-way): the output files are removed, not
         put in place, and there is no summary (the last checkpoint written stays as it was)."""
@@ -358,6 +375,8 @@ class AgentRun:
             self.advice.summary(self.trip, self.economy.last_t)
         if self.checkpoints is not None:
             self.checkpoints.close()
+            if self.checkpoints.failure is not None:
+                self.stopped.append(self.checkpoints.failure)
         self.advice.close(complete)
         self.health_sink.close(complete)
         self.security_sink.close(complete)

@@ -34,4 +34,4 @@ def replay(args: argparse.Namespace) -> int:
             f"replayed {count} frames in {elapsed:.2f} s ({count / max(elapsed, 1e-9):,.0f} frames/s)",
             file=sys.stderr,
         )
-    return 0
+    return agent.exit_status()

@@ -64,4 +64,4 @@ def run(args: argparse.Namespace) -> int:
         agent.close(complete)
     if frames.unreadable and not args.quiet:
         print(f"bus: {frames.unreadable} messages were no CAN frame (skipped)", file=sys.stderr)
-    return 0
+    return agent.exit_status()
