@@ -15,7 +15,7 @@ from typing import BinaryIO
 
 import can
 
-from fume_hil.bus import Receiver, open_bus
+from fume_hil.bus import Receiver, kernel_drops, open_bus
 from fume_hil.errors import InputError, regular_file
 
 READABLE_SUFFIXES = (".blf", ".asc", ".log", ".csv", ".mf4", ".trc")
@@ -44,19 +44,32 @@ class LiveFrames:
         self.poll_s = poll_s
         self.on_open = on_open
         self._receiver: Receiver | None = None
+        self._drops_at_open: int | None = None
+        self._drops_at_close: int | None = None
 
     @property
     def unreadable(self) -> int:
         return 0 if self._receiver is None else self._receiver.unreadable
 
+    @property
+    def kernel_drops(self) -> int | None:
+        """Frames the kernel dropped before the agent read them, since the bus opened (None: the
+        transport keeps no count)."""
+        if self._receiver is None or self._drops_at_open is None:
+            return None
+        now = kernel_drops(self._receiver.bus) if self._drops_at_close is None else self._drops_at_close
+        return None if now is None else now - self._drops_at_open
+
     def __iter__(self) -> Iterator[can.Message | None]:
         self._receiver = receiver = Receiver(open_bus(self.spec))
+        self._drops_at_open = kernel_drops(receiver.bus)
         if self.on_open is not None:
             self.on_open()
         try:
             while not self.stop.is_set():
                 yield receiver.recv(self.poll_s)
         finally:
+            self._drops_at_close = kernel_drops(receiver.bus)  # the socket's count goes with it
             receiver.bus.shutdown()
 
 

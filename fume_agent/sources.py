@@ -8,6 +8,13 @@ group's period, and heard again at its next frame; each change is published as
 Silence is measured on the frames' own clock: against the newest frame while traffic flows (so a
 reader that fell behind is not mistaken for a silent bus), and against that frame's time plus the
 time since it was read when the bus is idle.
+
+Frames missing by schedule: an interval of more than MISSED_PERIODS of its group's period means the
+frames the schedule put between never arrived (lost on the way, dropped by the receiver, or never
+sent); round(interval / period) - 1 are counted, per source and in all. Over the last LOSS_WINDOW_S
+the share of scheduled frames missing is ``loss_share``; above DEGRADED_SHARE the agent's estimates
+are published as degraded (fume_agent.outputs), and ``health/bus/degraded`` says when that starts (1)
+and ends (0), looked at every half window.
 """
 
 from __future__ import annotations
@@ -31,21 +38,40 @@ MIN_PERIOD_S = 0.002
 MAX_GROUPS = 2048  # identifiers tracked; the rest are counted (a flood of made-up ones stays bounded)
 TRANSPORT_PF = (0xEB, 0xEC)  # TP.DT, TP.CM
 PERIOD_REFRESH_S = 1.0  # a source's fastest period is looked for again this often (periods drift slowly)
+# A frame a quarter period late and the next a quarter early are 1.5 periods apart: anything longer
+# is a missed frame (J1939 senders keep well inside that jitter).
+MISSED_PERIODS = 1.5
+# A group counts as scheduled after LEARN_INTERVALS intervals of which under MAX_OFF_BEAT_SHARE fell
+# off its beat (more than OFF_BEAT_PERIODS from a whole number of periods). A schedule's intervals are
+# whole periods, missed frames or not; random traffic (a stress profile's filler) is off the beat half
+# the time, and its misses would be made up.
+LEARN_INTERVALS = 50
+OFF_BEAT_PERIODS = 0.25
+MAX_OFF_BEAT_SHARE = 0.1
+# Groups sent while a need lasts, whose pauses are no missed frames: TSC1 (sent only while overriding
+# the engine, as a transmission does during a shift), Acknowledgement, Request, Address Claimed.
+ON_DEMAND_PF = (0x00, 0xE8, 0xEA, 0xEE)
+LOSS_WINDOW_S = 5.0
+DEGRADED_SHARE = 0.02
 
 Report = Callable[[str, float, float, dict[str, Any]], None]
 
 
 @dataclass
 class _Source:
-    groups: dict[int, list[float]] = field(default_factory=dict)  # id → [last time, period]
+    # id → [last time, period, intervals, intervals off the beat]
+    groups: dict[int, list[float]] = field(default_factory=dict)
     last_t: float = -math.inf
     period: float = math.nan  # of its fastest group
     period_t: float = -math.inf  # when that was last looked for
     lost: bool = False
     losses: int = 0
+    missing: int = 0  # frames missing by schedule
 
     def refresh_period(self, t: float) -> None:
-        self.period = min((p for _, p in self.groups.values() if p == p), default=math.nan)
+        self.period = min(
+            (group[1] for group in self.groups.values() if group[1] == group[1]), default=math.nan
+        )
         self.period_t = t
 
 
@@ -58,6 +84,11 @@ class SourceWatch:
         self._newest_t = -math.inf
         self._newest_read = 0.0  # time.monotonic() when the newest frame was read
         self._checked_t = -math.inf
+        self.missing = 0  # frames missing by schedule, all sources
+        self.received = 0  # frames of groups with a known period
+        # [start of the window's newer half, missing and received in it, and in the older half]
+        self._window = [-math.inf, 0, 0, 0, 0]
+        self._reported_degraded = False
 
     def on_frame(self, frame: can.Message) -> None:
         if not frame.is_extended_id or frame.is_error_frame:
@@ -76,15 +107,27 @@ class SourceWatch:
                 self.untracked += 1
             else:
                 self.tracked += 1
-                source.groups[key] = [t, math.nan]
+                source.groups[key] = [t, math.nan, 0, 0]
         else:
-            last, period = group
+            last, period, intervals, off_beat = group
             interval = t - last
             if interval >= MIN_PERIOD_S:
                 if period != period:  # NaN: the first interval
                     group[1] = interval
-                elif interval < GAP_PERIODS * period:
-                    group[1] = period + PERIOD_SMOOTHING * (interval - period)
+                else:
+                    if interval < GAP_PERIODS * period:
+                        group[1] = period + PERIOD_SMOOTHING * (interval - period)
+                    group[2] = intervals = intervals + 1
+                    periods = interval / period
+                    if abs(periods - round(periods)) > OFF_BEAT_PERIODS:
+                        group[3] = off_beat = off_beat + 1
+                    if (
+                        intervals > LEARN_INTERVALS
+                        and off_beat < MAX_OFF_BEAT_SHARE * intervals
+                        and (key >> 16) & 0xFF not in ON_DEMAND_PF
+                    ):
+                        missed = round(periods) - 1 if periods > MISSED_PERIODS else 0
+                        self._count(source, t, missed)
             if t > last:
                 group[0] = t
         if source.period != source.period or t - source.period_t >= PERIOD_REFRESH_S:
@@ -99,6 +142,39 @@ class SourceWatch:
             self._newest_read = time.monotonic()
         if t - self._checked_t >= CHECK_INTERVAL_S:
             self.check(t)
+
+    def _count(self, source: _Source, t: float, missed: int) -> None:
+        window = self._window
+        if t - window[0] >= LOSS_WINDOW_S / 2:  # the newer half becomes the older one
+            window[:] = [t, 0, 0, window[1], window[2]] if t - window[0] < LOSS_WINDOW_S else [t, 0, 0, 0, 0]
+            if self.degraded != self._reported_degraded:
+                self._reported_degraded = not self._reported_degraded
+                extra = {"missing_share": round(self.loss_share, 4), "missing_frames": self.missing}
+                self._report("bus/degraded", float(self._reported_degraded), t, extra)
+        window[1] += missed
+        window[2] += 1
+        self.received += 1
+        if missed:
+            source.missing += missed
+            self.missing += missed
+
+    @property
+    def loss_share(self) -> float:
+        """The share of scheduled frames missing over the last LOSS_WINDOW_S (the last half-window
+        or two of frames)."""
+        _, missing, received, older_missing, older_received = self._window
+        missing += older_missing
+        expected = missing + received + older_received
+        return missing / expected if expected else 0.0
+
+    @property
+    def newest_t(self) -> float:
+        """The newest frame's time (0 before any)."""
+        return self._newest_t if self._newest_t > -math.inf else 0.0
+
+    @property
+    def degraded(self) -> bool:
+        return self.loss_share > DEGRADED_SHARE
 
     def on_idle(self) -> None:
         """The bus had nothing to read: the present on the frames' clock is the newest frame's time plus
@@ -130,4 +206,7 @@ class SourceWatch:
             if s.losses or s.lost
         ]
         heard = len(self._sources)
-        return f"sources: {heard} heard" + (f"; {', '.join(parts)}" if parts else ", none lost")
+        expected = self.received + self.missing
+        share = 100 * self.missing / expected if expected else 0.0
+        line = f"sources: {heard} heard" + (f"; {', '.join(parts)}" if parts else ", none lost")
+        return f"{line}; frames missing by schedule {self.missing} ({share:.2f} % of {expected})"

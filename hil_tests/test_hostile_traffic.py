@@ -80,6 +80,7 @@ def test_clean_traffic_of_every_bus_profile_is_not_suspicious(profile, tmp_path)
     print(summary)
     assert security == [] and _figure(summary, "suspicious") == 0
     assert "security: nothing suspicious" in summary
+    assert "frames missing by schedule 0 " in summary  # every group kept its schedule
     assert any(e.name == "mass_kg" for e in estimates)
 
 

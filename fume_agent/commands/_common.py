@@ -245,6 +245,8 @@ class AgentRun:
         self.decoder, self.pipeline = self.chain.decoder, self.chain.pipeline
         self.economy, self.health = self.chain.economy, self.chain.health
         self.sources = SourceWatch(self._source_changed)
+        self.sink.watch = self.sources
+        self.kernel_drops: int | None = None  # what the kernel dropped before the agent read it (live)
         self.quiet = args.quiet
         self.vehicle = args.vehicle
         self.calibration_out: Path | None = args.calibration_out
@@ -296,9 +298,15 @@ class AgentRun:
 
     def _source_changed(self, name: str, value: float, t: float, extra: dict[str, object]) -> None:
         self.health_sink(name, value, t, extra)
-        if not self.quiet:
-            state = "lost" if value else "heard again"
-            print(f"{name} {state} after {extra['silent_s']} s of silence", file=sys.stderr)
+        if self.quiet:
+            return
+        if name == "bus/degraded":
+            share = 100 * float(extra["missing_share"])  # type: ignore[arg-type]
+            state = f"degraded: {share:.1f} % of scheduled frames missing" if value else "whole again"
+            print(f"bus {state} (estimates flagged)" if value else f"bus {state}", file=sys.stderr)
+            return
+        state = "lost" if value else "heard again"
+        print(f"{name} {state} after {extra['silent_s']} s of silence", file=sys.stderr)
 
     def consume(self, frames: Iterable[can.Message | None]) -> None:
         """``None`` in ``frames``: the bus had nothing to read (live), a moment to look for silent sources."""
@@ -357,6 +365,15 @@ class AgentRun:
             return
         calibration_file.save(self.calibration_out, learned, self.vehicle)
 
+    def _publish_loss(self) -> None:
+        """health/bus/frames_missing, once at the end: the frames missing by schedule over the run, and
+        what the kernel says it dropped (``kernel_drops``, set by a live run; null where none is kept)."""
+        watch = self.sources
+        expected = watch.received + watch.missing
+        extra = {"expected": expected, "share": round(watch.missing / expected, 6) if expected else 0.0}
+        extra["kernel_drops"] = self.kernel_drops
+        self.health_sink("bus/frames_missing", float(watch.missing), watch.newest_t, extra)
+
     def exit_status(self) -> int:
         """1 when an output stopped during the run (each said when it happened), else 0."""
         if not self.stopped:
@@ -369,6 +386,7 @@ class AgentRun:
         """``complete=False`` (the input turned out bad half-way): the output files are removed, not
         put in place, and there is no summary (the last checkpoint written stays as it was)."""
         if complete:
+            self._publish_loss()
             self.trip = self.chain.finish()
             self._save_checkpoint()
             self._save_calibration()

@@ -59,9 +59,14 @@ def run(args: argparse.Namespace) -> int:
     complete = False
     try:
         agent.consume(heard)
+        agent.kernel_drops = frames.kernel_drops
         complete = True
     finally:
         agent.close(complete)
     if frames.unreadable and not args.quiet:
         print(f"bus: {frames.unreadable} messages were no CAN frame (skipped)", file=sys.stderr)
+    if not args.quiet:
+        drops = frames.kernel_drops
+        dropped = "keeps no count" if drops is None else f"dropped {drops} frames before the agent read them"
+        print(f"bus: the kernel {dropped}", file=sys.stderr)
     return agent.exit_status()

@@ -26,14 +26,20 @@ class BusSpec:
         return f"{self.transport}:{self.channel}"
 
 
+def _no_counter(bus: can.BusABC) -> int | None:
+    return None
+
+
 @dataclass(frozen=True)
 class Transport:
-    """How one transport turns the rest of a spec into a bus."""
+    """How one transport turns the rest of a spec into a bus; ``dropped``: the kernel's count of what it
+    dropped on the way to that bus's reader (a counter that only grows), None where it keeps none."""
 
     name: str
     parse: Callable[[str], BusSpec]
     open: Callable[[BusSpec], can.BusABC]
     available: Callable[[], bool]
+    dropped: Callable[[can.BusABC], int | None] = _no_counter
 
 
 _TRANSPORTS: dict[str, Transport] = {}
@@ -73,7 +79,16 @@ def default_spec() -> str:
 def open_bus(spec: str | BusSpec | None = None) -> can.BusABC:
     """Open the bus a spec names (the default bus when ``None``)."""
     parsed = spec if isinstance(spec, BusSpec) else parse_spec(spec or default_spec())
-    return _TRANSPORTS[parsed.transport].open(parsed)
+    bus = _TRANSPORTS[parsed.transport].open(parsed)
+    bus.fume_transport = parsed.transport  # for kernel_drops
+    return bus
+
+
+def kernel_drops(bus: can.BusABC) -> int | None:
+    """What the kernel dropped on the way to this bus's reader so far (its transport's counter), or
+    None where the transport keeps none."""
+    transport = _TRANSPORTS.get(getattr(bus, "fume_transport", ""))
+    return None if transport is None else transport.dropped(bus)
 
 
 class Receiver:

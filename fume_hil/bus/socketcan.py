@@ -5,6 +5,7 @@ from __future__ import annotations
 import errno
 import os
 import socket
+from pathlib import Path
 
 import can
 
@@ -42,4 +43,16 @@ def _open(spec: BusSpec) -> can.BusABC:
         raise
 
 
-register(Transport("socketcan", _parse, _open, _available))
+# The interface's own counters of frames the kernel or the controller could not take in.
+DROP_COUNTERS = ("rx_dropped", "rx_over_errors", "rx_fifo_errors")
+
+
+def _dropped(bus: can.BusABC) -> int | None:
+    folder = Path("/sys/class/net") / str(bus.channel) / "statistics"
+    try:
+        return sum(int((folder / name).read_text()) for name in DROP_COUNTERS)
+    except (OSError, ValueError):
+        return None
+
+
+register(Transport("socketcan", _parse, _open, _available, _dropped))

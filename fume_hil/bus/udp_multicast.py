@@ -8,11 +8,13 @@ frame and nothing leaves the host. There is no arbitration, ordering guarantee o
 from __future__ import annotations
 
 import ipaddress
+import os
 import socket
 import struct
 import threading
 import time
 from collections import Counter
+from pathlib import Path
 
 import can
 
@@ -93,4 +95,18 @@ def _pin_to_loopback(sock: socket.socket, group: str) -> None:
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
 
 
-register(Transport("udp_multicast", _parse, _open, lambda: True))
+def _dropped(bus: can.BusABC) -> int | None:
+    """The kernel's drop count for the bus's socket (a full receive buffer), from /proc/net/udp."""
+    inode = os.fstat(bus._multicast._socket.fileno()).st_ino
+    try:
+        lines = Path("/proc/net/udp").read_text().splitlines()[1:]
+    except OSError:
+        return None
+    for line in lines:
+        fields = line.split()
+        if len(fields) >= 13 and fields[9] == str(inode):
+            return int(fields[12])  # "drops", the last column
+    return None
+
+
+register(Transport("udp_multicast", _parse, _open, lambda: True, _dropped))
