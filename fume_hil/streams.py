@@ -131,9 +131,17 @@ def zenoh_config(listen: list[str] | tuple[str, ...] = (), connect: list[str] | 
     return config
 
 
+# The files a zenoh configuration names: read relative to it (zenoh would take the working directory).
+TLS_FILES = ("root_ca_certificate", "listen_certificate", "listen_private_key", "connect_certificate")
+FILE_KEYS = (
+    "transport/auth/usrpwd/dictionary_file",
+    *(f"transport/link/tls/{name}" for name in (*TLS_FILES, "connect_private_key")),
+)
+
+
 def load_zenoh_config(path: Path) -> Any:
-    """A zenoh configuration file, with multicast scouting turned off and a relative password
-    dictionary taken as relative to the file (zenoh would read it from the working directory)."""
+    """A zenoh configuration file, with multicast scouting turned off, and the files it names (the
+    password dictionary, TLS certificates and keys) taken as relative to it and checked to exist."""
     import zenoh
 
     if not path.is_file():
@@ -150,10 +158,16 @@ def load_zenoh_config(path: Path) -> Any:
             "(fume_hil/secure_zenoh/README.md)",
             file=sys.stderr,
         )
-    dictionary = json.loads(config.get_json("transport/auth/usrpwd/dictionary_file"))
-    if dictionary and not Path(dictionary).is_absolute():
-        absolute = path.resolve().parent / dictionary
-        config.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str(absolute)))
+    for key in FILE_KEYS:
+        named = json.loads(config.get_json(key))
+        if not named:
+            continue
+        absolute = path.resolve().parent / named  # an absolute name stays as it is
+        # zenoh names a missing dictionary when the session opens, but a client's missing certificate
+        # only as "Unable to connect"
+        if key.startswith("transport/link/tls/") and not absolute.is_file():
+            raise InputError(str(path), f"{key}: no such file {str(absolute)!r}")
+        config.insert_json5(key, json.dumps(str(absolute)))
     return config
 
 

@@ -29,6 +29,7 @@ import fume_agent.cli
 import tools.cli
 from emulator.plant.builtin.build import build_fmu
 from fume_hil.errors import MAX_TEXT_BYTES
+from hil_tests.catalogue_page import PAGE, as_catalogued, catalogue
 
 PROGRAMS: dict[str, Callable[[list[str]], int]] = {
     "fume-emulator": emulator.cli.main,
@@ -475,6 +476,25 @@ CASES = [
         names_file=False,
     ),
     Case(
+        "secure-zenoh-folder-not-empty",
+        "fume",
+        ("secure-zenoh", "--out", "{in}"),
+        lambda path: (path.mkdir(), (path / "ca.key").write_text("a bench's key")),
+        ("not an empty folder",),
+        "bench",
+    ),
+    # A TLS configuration naming a certificate that is not there: zenoh itself would only say "Unable to
+    # connect" for a client.
+    Case(
+        "zenoh-config-missing-certificate",
+        "fume-emulator",
+        ("run", "--zenoh-config", "{in}", "--afap", "--record", "{out}/r.blf", "--truth", "{out}/t.jsonl"),
+        '{mode: "client", connect: {endpoints: ["tls/127.0.0.1:7447"]},\n'
+        ' transport: {link: {tls: {root_ca_certificate: "ca.pem"}}}}\n',
+        ("transport/link/tls/root_ca_certificate", "no such file", "ca.pem"),
+        "tls.json5",
+    ),
+    Case(
         "zenoh-connect",
         "fume-agent",
         (
@@ -524,6 +544,9 @@ def _run(case: Case, folder: Path) -> tuple[int, list[str], Path, Path]:
     return code, stderr.getvalue().splitlines(), path, outputs
 
 
+CATALOGUE = catalogue()
+
+
 @pytest.mark.parametrize("case", CASES, ids=[case.id for case in CASES])
 def test_bad_input_gets_one_line_exit_2_and_leaves_nothing_behind(case, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
@@ -536,6 +559,8 @@ def test_bad_input_gets_one_line_exit_2_and_leaves_nothing_behind(case, tmp_path
         assert word.lower() in line.lower(), (word, line)
     assert not [p for p in outputs.rglob("*") if p.is_file()], "an output was written"
     assert not list(tmp_path.glob("*.part*")), "a temporary file was left"
+    # The reliability page lists the case with this very line (python -m hil_tests.catalogue_page).
+    assert CATALOGUE.get(case.id) == as_catalogued(line, tmp_path), f"{PAGE} is out of date"
 
 
 @pytest.mark.parametrize(

@@ -4,8 +4,6 @@ running through it as OS processes (``--zenoh-config``)."""
 from __future__ import annotations
 
 import json
-import secrets
-import shutil
 import threading
 import time
 from pathlib import Path
@@ -13,9 +11,10 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from fume_hil.secure_zenoh import PASSWORD_PLACEHOLDER, ROLES, config_path
+from fume_hil.secure_zenoh import ROLES
+from fume_hil.secure_zenoh.install import install, make_certificates
 from fume_hil.streams import Sample, StreamCollector, load_zenoh_config, zenoh_config
-from tools.processes import AGENT_DRAIN_S, AGENT_READY_S, Bench, running, wait_for
+from tools.processes import AGENT_DRAIN_S, AGENT_READY_S, Bench, free_tcp_port, running, wait_for
 
 RUN_S = 12.0
 # Each rogue's forged mass (the truck is over 9 t), and the keys it subscribes to. A session delivers a
@@ -27,18 +26,6 @@ ROGUES = {
     "viewer's credentials, wide keys": (1004.0, ("**", "fume/**")),
 }
 FORGED = {mass for mass, _ in ROGUES.values()}
-
-
-def _install(folder: Path) -> dict[str, str]:
-    """The shipped files as a user installs them: a fresh password per role, in the router's
-    credentials and in the role's own client file."""
-    passwords = {role: secrets.token_hex(12) for role in ROLES}
-    shutil.copy(config_path("router"), folder / "router.json5")
-    for role in ROLES:
-        text = config_path(role).read_text().replace(PASSWORD_PLACEHOLDER, passwords[role])
-        (folder / f"{role}.json5").write_text(text)
-    (folder / "credentials.txt").write_text("".join(f"{role}:{passwords[role]}\n" for role in ROLES))
-    return passwords
 
 
 class _Node:
@@ -85,7 +72,7 @@ class _Node:
 
 
 def test_rogue_sessions_can_neither_publish_nor_subscribe_beyond_their_role(tmp_path):
-    passwords = _install(tmp_path)
+    passwords = install(tmp_path)  # as a user installs the shipped files: a fresh password per role
     bench = Bench.private()
     router_config = load_zenoh_config(tmp_path / "router.json5")
     router_config.insert_json5("listen/endpoints", json.dumps([bench.zenoh_endpoint]))
@@ -150,3 +137,83 @@ def test_rogue_sessions_can_neither_publish_nor_subscribe_beyond_their_role(tmp_
     viewer = heard["viewer's credentials"]
     assert viewer["fume/lmtv/truth/**"] >= 5 * RUN_S and viewer["fume/lmtv/estimate/**"] >= 10
     assert heard["viewer's credentials, wide keys"] == {"**": 0, "fume/**": 0}
+
+
+def _client(config_file: Path, endpoint: str, **tls: str | None) -> zenoh.Session:
+    """A session from a bench file, its endpoint replaced and its TLS settings changed as given."""
+    config = load_zenoh_config(config_file)
+    config.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    for name, value in tls.items():
+        config.insert_json5(f"transport/link/tls/{name}", json.dumps(value))
+    return zenoh.open(config)
+
+
+def test_a_tls_bench_admits_only_certificates_its_authority_signed(tmp_path):
+    folder, rogue = tmp_path / "bench", tmp_path / "rogue"
+    install(folder, tls=True)
+    rogue.mkdir()
+    make_certificates(rogue, authority="rogue")  # a whole authority of its own, with a "viewer" among it
+    bench = Bench.private()
+    endpoint = bench.zenoh_endpoint.replace("tcp/", "tls/")
+    router_config = load_zenoh_config(folder / "router.json5")
+    router_config.insert_json5("listen/endpoints", json.dumps([endpoint]))
+    router = zenoh.open(router_config)
+    collector = StreamCollector(router, "lmtv")
+    try:
+        viewer = folder / "viewer.json5"  # the viewer's password, known to each rogue
+        refused = {
+            "no certificate": dict(connect_certificate=None, connect_private_key=None),
+            "another authority's certificate": dict(
+                connect_certificate=str(rogue / "viewer.pem"), connect_private_key=str(rogue / "viewer.key")
+            ),
+        }
+        for name, tls in refused.items():
+            with pytest.raises(zenoh.ZError, match="Unable to connect"):
+                _client(viewer, endpoint, **tls).close()
+                pytest.fail(f"{name}: connected")
+        with pytest.raises(zenoh.ZError, match="Unable to connect"):
+            _client(viewer, bench.zenoh_endpoint).close()  # plain TCP to the TLS port
+        # A rogue router with its own authority's certificate: the bench's clients do not trust it.
+        rogue_endpoint = f"tls/127.0.0.1:{free_tcp_port()}"
+        rogue_router = zenoh.Config.from_file(str(folder / "router.json5"))
+        rogue_router.insert_json5("listen/endpoints", json.dumps([rogue_endpoint]))
+        for name, file in (("root_ca_certificate", "rogue.pem"), ("listen_certificate", "router.pem")):
+            rogue_router.insert_json5(f"transport/link/tls/{name}", json.dumps(str(rogue / file)))
+        rogue_router.insert_json5(
+            "transport/link/tls/listen_private_key", json.dumps(str(rogue / "router.key"))
+        )
+        rogue_router.insert_json5(
+            "transport/auth/usrpwd/dictionary_file", json.dumps(str(folder / "credentials.txt"))
+        )
+        impostor = zenoh.open(rogue_router)
+        try:
+            with pytest.raises(zenoh.ZError, match="Unable to connect"):
+                _client(folder / "agent.json5", rogue_endpoint).close()
+        finally:
+            impostor.close()
+        # The bench's own programs, each with its file, password and certificate.
+        secure = ["--zenoh-connect", endpoint, "--quiet"]
+        agent_args = [
+            "run",
+            "--vehicle",
+            "lmtv",
+            "--bus",
+            bench.bus,
+            "--zenoh-config",
+            str(folder / "agent.json5"),
+        ]
+        with running("fume_agent.cli", [*agent_args, *secure], log=tmp_path / "agent.log") as agent:
+            time.sleep(AGENT_READY_S)
+            emulator_args = ["run", "--vehicle", "lmtv", "--bus", bench.bus, "--duration", str(RUN_S / 2)]
+            emulator_args += ["--realism", "ideal", "--zenoh-config", str(folder / "emulator.json5"), *secure]
+            with running("emulator.cli", emulator_args, log=tmp_path / "emulator.log") as emulator:
+                assert wait_for(emulator, 60) == 0, (tmp_path / "emulator.log").read_text()
+            time.sleep(AGENT_DRAIN_S)
+        assert agent.returncode == 0, (tmp_path / "agent.log").read_text()
+        truth = collector.samples("truth", "mass_kg")
+        estimates = collector.samples("estimate", "mass_kg")
+    finally:
+        collector.close()
+        router.close()
+    print(f"over TLS: {len(truth)} truth and {len(estimates)} estimate samples of mass")
+    assert len(truth) >= 5 * RUN_S / 2 and len(estimates) >= 5
