@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from fume_hil.atomic import begin, commit, discard, partial_path
+from fume_hil.errors import OutputError
 from fume_hil.options import integer, output_file
 
 TIMELINE = "time"
@@ -145,19 +146,26 @@ class RerunLog:
             self._flush_entity(entity)
 
     def close(self, complete: bool = True) -> None:
-        """``complete=False``: the run failed, so a saved file is removed rather than put in place."""
+        """``complete=False``: the run failed, so a saved file is removed rather than put in place. A
+        saved file that could not be written (a full disk) is removed and raises ``OutputError``."""
         if self._recording is None:
             return
-        self.flush()
-        self._recording.flush()
+        failed = None
+        try:
+            self.flush()
+            self._recording.flush()
+        except RuntimeError as err:  # Rerun's file writer gave up (it logs why itself)
+            failed = err
         self._recording.disconnect()
         self._recording = None
         if self._save_to is not None:
             partial = partial_path(self._save_to)
-            if complete:
+            if complete and failed is None:
                 commit(partial, self._save_to)
             else:
                 discard(partial)
+            if complete and failed is not None:
+                raise OutputError(str(self._save_to), f"cannot write ({failed}); the recording is removed")
 
 
 def _time_column(stamps: np.ndarray) -> object:

@@ -76,6 +76,18 @@ def test_emulator_on_a_full_disk_stops_with_one_line_and_no_half_written_log(sma
     assert not [name for name in names if name.endswith(".blf")], names  # a log cut short is removed
 
 
+def test_a_rerun_recording_on_a_full_disk_is_removed_with_one_line(small_disk, tmp_path):
+    run = _cli(
+        *("emulator.cli", "run", "--vehicle", "lmtv", "--duration", "300", "--afap", "--no-zenoh", "--quiet"),
+        *("--record", str(tmp_path / "run.blf"), "--rerun-save", str(small_disk / "run.rrd")),
+    )
+    assert run.returncode == 1, run.stderr
+    line = _one_error_line(run.stderr)  # Rerun's own log says why as well
+    assert str(small_disk / "run.rrd") in line and "removed" in line
+    assert not list(small_disk.iterdir())
+    assert (tmp_path / "run.blf").exists()  # the log on the healthy disk is whole and in place
+
+
 def test_replay_on_a_full_disk_stops_with_one_line_and_keeps_whole_lines(small_disk, tmp_path):
     log = tmp_path / "run.blf"
     record_afap(log, "--vehicle", "lmtv", "--duration", "300")
