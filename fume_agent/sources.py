@@ -9,9 +9,9 @@ Silence is measured on the frames' own clock: against the newest frame while tra
 reader that fell behind is not mistaken for a silent bus), and against that frame's time plus the
 time since it was read when the bus is idle.
 
-Frames missing by schedule: an interval of more than MISSED_PERIODS of its group's period means the
-frames the schedule put between never arrived (lost on the way, dropped by the receiver, or never
-sent); round(interval / period) - 1 are counted, per source and in all. Over the last LOSS_WINDOW_S
+Frames missing by schedule: the slots of a scheduled group's grid (one period apart) that no frame
+filled never arrived (lost on the way, dropped by the receiver, or never sent); they are counted, per
+source and in all. Over the last LOSS_WINDOW_S
 the share of scheduled frames missing is ``loss_share``; above DEGRADED_SHARE the agent's estimates
 are published as degraded (fume_agent.outputs), and ``health/bus/degraded`` says when that starts (1)
 and ends (0), looked at every half window.
@@ -31,23 +31,23 @@ import can
 # three periods of its fastest group down to 10 ms groups (ETC1, EBC1), with 5 ms to spare.
 LOST_AFTER_PERIODS = 2.0
 CHECK_INTERVAL_S = 0.005
+# The period follows the intervals of one slot (a gap or a burst teaches it nothing).
 PERIOD_SMOOTHING = 0.1
-# An interval this many periods long is a gap, not a period; one this short is a duplicate or a burst.
-GAP_PERIODS = 4.0
-MIN_PERIOD_S = 0.002
+MIN_PERIOD_S = 0.002  # an interval this short is a duplicate or a burst
 MAX_GROUPS = 2048  # identifiers tracked; the rest are counted (a flood of made-up ones stays bounded)
 TRANSPORT_PF = (0xEB, 0xEC)  # TP.DT, TP.CM
 PERIOD_REFRESH_S = 1.0  # a source's fastest period is looked for again this often (periods drift slowly)
-# A frame a quarter period late and the next a quarter early are 1.5 periods apart: anything longer
-# is a missed frame (J1939 senders keep well inside that jitter).
-MISSED_PERIODS = 1.5
-# A group counts as scheduled after LEARN_INTERVALS intervals of which under MAX_OFF_BEAT_SHARE fell
-# off its beat (more than OFF_BEAT_PERIODS from a whole number of periods). A schedule's intervals are
-# whole periods, missed frames or not; random traffic (a stress profile's filler) is off the beat half
-# the time, and its misses would be made up.
+# Frames missing by schedule are counted on each group's grid of slots, one period apart and kept at
+# its earliest frames (a sender is late, never early): a frame up to (1 - EARLY_SLOTS) of a period late
+# still fills its own slot, so a late frame and the next one on time are one slot apart each.
+EARLY_SLOTS = 0.25
+GRID_FOLLOW = 0.02  # of a late frame's lateness the grid follows (oscillators drift)
+# A group counts as scheduled after LEARN_INTERVALS intervals, of which at least MIN_ON_TIME_SHARE came
+# within ON_TIME_SLOTS of their slot's start. Random traffic (a stress profile's filler) is on time
+# 30 % of the time and its misses would be made up; a schedule, loaded host or not, mostly.
 LEARN_INTERVALS = 50
-OFF_BEAT_PERIODS = 0.25
-MAX_OFF_BEAT_SHARE = 0.1
+ON_TIME_SLOTS = 0.15
+MIN_ON_TIME_SHARE = 0.6
 # Groups sent while a need lasts, whose pauses are no missed frames: TSC1 (sent only while overriding
 # the engine, as a transmission does during a shift), Acknowledgement, Request, Address Claimed.
 ON_DEMAND_PF = (0x00, 0xE8, 0xEA, 0xEE)
@@ -59,7 +59,7 @@ Report = Callable[[str, float, float, dict[str, Any]], None]
 
 @dataclass
 class _Source:
-    # id → [last time, period, intervals, intervals off the beat]
+    # id → [last time, period, its grid's slot for the last frame, intervals, intervals on time]
     groups: dict[int, list[float]] = field(default_factory=dict)
     last_t: float = -math.inf
     period: float = math.nan  # of its fastest group
@@ -107,27 +107,29 @@ class SourceWatch:
                 self.untracked += 1
             else:
                 self.tracked += 1
-                source.groups[key] = [t, math.nan, 0, 0]
+                source.groups[key] = [t, math.nan, t, 0, 0]
         else:
-            last, period, intervals, off_beat = group
+            last, period, grid, intervals, on_time = group
             interval = t - last
             if interval >= MIN_PERIOD_S:
                 if period != period:  # NaN: the first interval
-                    group[1] = interval
+                    group[1], group[2] = interval, t
                 else:
-                    if interval < GAP_PERIODS * period:
+                    slots = (t - grid) / period  # from the previous frame's slot
+                    filled = math.floor(slots + EARLY_SLOTS)
+                    late = slots - filled
+                    if filled == 1:
                         group[1] = period + PERIOD_SMOOTHING * (interval - period)
-                    group[2] = intervals = intervals + 1
-                    periods = interval / period
-                    if abs(periods - round(periods)) > OFF_BEAT_PERIODS:
-                        group[3] = off_beat = off_beat + 1
+                    group[2] = grid + (filled + (late if late < 0 else GRID_FOLLOW * late)) * period
+                    group[3] = intervals = intervals + 1
+                    if abs(late) < ON_TIME_SLOTS:
+                        group[4] = on_time = on_time + 1
                     if (
                         intervals > LEARN_INTERVALS
-                        and off_beat < MAX_OFF_BEAT_SHARE * intervals
+                        and on_time >= MIN_ON_TIME_SHARE * intervals
                         and (key >> 16) & 0xFF not in ON_DEMAND_PF
                     ):
-                        missed = round(periods) - 1 if periods > MISSED_PERIODS else 0
-                        self._count(source, t, missed)
+                        self._count(source, t, max(filled - 1, 0))
             if t > last:
                 group[0] = t
         if source.period != source.period or t - source.period_t >= PERIOD_REFRESH_S:

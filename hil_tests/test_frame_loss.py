@@ -141,5 +141,8 @@ def test_a_live_flood_is_counted_beside_the_frames_sent(bench, tmp_path):
         f"{missing.value:.0f} missing by schedule of {missing.extra['expected']}, kernel drops {kernel_drops}"
     )
     assert isinstance(kernel_drops, int) and 0 <= kernel_drops <= max(lost, 0)
+    # The schedule covers most of the truck's traffic, on a loaded host too (measured 83-87 %): all but
+    # the groups too slow to learn in a run this short, transport sessions and Requests.
+    assert missing.extra["expected"] >= 0.75 * sent
     # Whatever the agent did not read is in its counters: the kernel's, or the schedule's.
     assert missing.value + kernel_drops >= 0.9 * lost - 20
