@@ -129,8 +129,11 @@ def test_programs_ran_on_socketcan(vcan_run: VcanRun) -> None:
     assert summary["sim_time_s"] == pytest.approx(CYCLE_S)
     assert summary["send_errors"] == 0
     assert len(vcan_run.wire()) == summary["frames"], "candump saw every frame the emulator sent"
-    agent_frames = int(re.search(r"^frames (\d+),", (vcan_run.out / "agent.log").read_text(), re.M)[1])
+    agent_log = (vcan_run.out / "agent.log").read_text()
+    agent_frames = int(re.search(r"^frames (\d+),", agent_log, re.M)[1])
     assert agent_frames == summary["frames"], "the agent read every frame"
+    # The interface's own drop counters were read, and they agree.
+    assert "bus: the kernel dropped 0 frames before the agent read them" in agent_log
 
 
 def test_agent_on_socketcan_meets_accuracy_floors(vcan_run: VcanRun) -> None:
