@@ -11,10 +11,10 @@ time since it was read when the bus is idle.
 
 Frames missing by schedule: the slots of a scheduled group's grid (one period apart) that no frame
 filled never arrived (lost on the way, dropped by the receiver, or never sent); they are counted, per
-source and in all. Over the last LOSS_WINDOW_S
-the share of scheduled frames missing is ``loss_share``; above DEGRADED_SHARE the agent's estimates
-are published as degraded (fume_agent.outputs), and ``health/bus/degraded`` says when that starts (1)
-and ends (0), looked at every half window.
+source and in all. Over the last LOSS_WINDOW_S the share of scheduled frames missing is
+``loss_share``; above DEGRADED_SHARE the agent's estimates are published as degraded
+(fume_agent.outputs), and ``health/bus/degraded`` says when that starts (1) and ends (0), looked at
+every half window.
 """
 
 from __future__ import annotations
@@ -203,9 +203,9 @@ class SourceWatch:
 
     def describe(self) -> str:
         parts = [
-            f"{address:#04x} {'LOST' if s.lost else 'heard'} ({s.losses} lost)"
+            f"{address:#04x} {'LOST' if s.lost else 'heard'} ({s.losses} lost, {s.missing} frames missing)"
             for address, s in sorted(self._sources.items())
-            if s.losses or s.lost
+            if s.losses or s.lost or s.missing
         ]
         heard = len(self._sources)
         expected = self.received + self.missing

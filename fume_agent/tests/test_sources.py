@@ -43,7 +43,7 @@ def test_each_source_is_lost_after_twice_its_fastest_period_and_heard_again():
     assert len(reports) == 2  # reported once per loss
     watch.on_frame(_frame(last + 5.0, 0xF002, 0x03))
     assert reports[-1][:2] == ("source/03", 0.0) and reports[-1][3]["silent_s"] == 5.0
-    assert "0x03 heard (1 lost)" in watch.describe() and "0x00 LOST" in watch.describe()
+    assert "0x03 heard (1 lost, " in watch.describe() and "0x00 LOST" in watch.describe()
 
 
 def test_a_reader_behind_the_bus_is_not_a_silent_bus():
