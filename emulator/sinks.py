@@ -17,14 +17,11 @@ from fume_hil.streams import StreamPublisher
 from fume_hil.viz import RerunLog
 
 LOG_SUFFIXES = (".blf", ".asc", ".log", ".csv", ".mf4")
+STOPPED = "the run stopped there"  # what a log write that failed does
 
 
 def _message(timestamp: float, arbitration_id: int, data: bytes) -> can.Message:
     return can.Message(timestamp=timestamp, arbitration_id=arbitration_id, data=data, is_extended_id=True)
-
-
-def _cannot_write(path: Path, err: OSError) -> OutputError:
-    return OutputError(str(path), f"cannot write ({err.strerror or err}); the run stopped there")
 
 
 class LogWriter:
@@ -40,7 +37,7 @@ class LogWriter:
         try:
             self._logger.on_message_received(_message(timestamp, arbitration_id, data))
         except OSError as err:
-            raise _cannot_write(self._path, err) from None
+            raise OutputError.writing(self._path, err, STOPPED) from None
 
     def stop(self, complete: bool = True) -> None:
         try:
@@ -48,7 +45,7 @@ class LogWriter:
         except OSError as err:
             discard(partial_path(self._path))
             if complete:
-                raise _cannot_write(self._path, err) from None
+                raise OutputError.writing(self._path, err, STOPPED) from None
             return
         if complete:
             commit(partial_path(self._path), self._path)
@@ -96,7 +93,7 @@ class BackgroundLogWriter:
     def _failed(self) -> None:
         discard(partial_path(self._path))
         problem = self._status.recv() if self._status.poll() else f"exit status {self._process.exitcode}"
-        raise OutputError(str(self._path), f"cannot write ({problem}); the run stopped there")
+        raise OutputError(str(self._path), f"cannot write ({problem}); {STOPPED}")
 
     def stop(self, complete: bool = True) -> None:
         """Raises the writer's ``OutputError`` only when the run would otherwise have completed."""

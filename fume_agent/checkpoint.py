@@ -29,7 +29,7 @@ from fume_agent.health.monitor import CHANNELS
 from fume_agent.shared_types import LearnedState
 from fume_agent.state_json import finite_array
 from fume_hil.atomic import partial_path
-from fume_hil.errors import InputError, read_json
+from fume_hil.errors import InputError, OutputError, read_json
 
 FORMAT = "fume-agent-checkpoint"
 VERSION = 3  # 3: the calibration in force
@@ -197,9 +197,10 @@ class CheckpointWriter:
             try:
                 write_atomically(self.path, body)
             except OSError as err:
-                if self.failure is None and self._on_failure is not None:
-                    self._on_failure(f"checkpoint {self.path}: cannot write ({err.strerror or err})")
-                self.failure = f"checkpoint {self.path}: cannot write ({err.strerror or err})"
+                first = self.failure is None
+                self.failure = f"checkpoint {OutputError.writing(self.path, err)}"
+                if first and self._on_failure is not None:
+                    self._on_failure(self.failure)
                 continue
             self.failure = None
             self.written += 1

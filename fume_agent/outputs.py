@@ -11,13 +11,13 @@ from fume_agent.economy.advisors import Advice
 from fume_agent.economy.monitor import TripSummary
 from fume_agent.security import SecurityReport
 from fume_agent.shared_types import Estimate
-from fume_agent.sources import SourceWatch
+from fume_agent.sources import DEGRADED_SHARE, SourceWatch
 from fume_hil.streams import StreamPublisher
 from fume_hil.viz import RerunLog
 
-# While frames are missing (SourceWatch.degraded), each published interval's half-widths grow by this
-# much per unit of the missing share, up to MAX_WIDENING: 5 % missing, 1.5 times as wide. A rule, not a
-# model: the filters' own covariances assume every scheduled frame arrived on time.
+# While frames are missing (over DEGRADED_SHARE of the schedule), each published interval's half-widths
+# grow by this much per unit of the missing share, up to MAX_WIDENING: 5 % missing, 1.5 times as wide. A
+# rule, not a model: the filters' own covariances assume every scheduled frame arrived on time.
 WIDENING_PER_SHARE = 10.0
 MAX_WIDENING = 3.0
 
@@ -32,16 +32,14 @@ class EstimateSink:
         self.rerun = rerun
         self.latest: dict[str, Estimate] = {}
         self.watch: SourceWatch | None = None
-        self.degraded = 0  # estimates published degraded
 
     def __call__(self, estimate: Estimate) -> None:
         extra: dict[str, object] = {"t_ref": estimate.t_ref}
-        if self.watch is not None and self.watch.degraded:
-            share = self.watch.loss_share
+        share = 0.0 if self.watch is None else self.watch.loss_share
+        if share > DEGRADED_SHARE:
             extra["degraded"], extra["missing_share"] = True, round(share, 4)
             if estimate.ci95 is not None:
                 estimate = replace(estimate, ci95=_widened(estimate.value, estimate.ci95, share))
-            self.degraded += 1
         if estimate.ci95 is not None:
             extra["ci95"] = list(estimate.ci95)
         self.publisher.publish(estimate.name, estimate.value, estimate.t_sim, **extra)

@@ -74,7 +74,7 @@ def write_text(path: Path, text: str) -> None:
         partial.write_text(text, encoding="utf-8")
     except OSError as err:
         discard(partial)
-        raise OutputError(str(path), f"cannot write ({err.strerror or err})") from None
+        raise OutputError.writing(path, err) from None
     commit(partial, path)
 
 
@@ -129,11 +129,8 @@ class AtomicTextFile:
             os.ftruncate(self._file.fileno(), self._written)  # back to the last whole line
         with contextlib.suppress(OSError):
             self._file.close()
-        self.failed = OutputError(
-            str(self.path),
-            f"cannot write ({err.strerror or err}); the {self.lines} lines written before are kept in "
-            f"{self._partial}",
-        )
+        kept = f"the {self.lines} lines written before are kept in {self._partial}"
+        self.failed = OutputError.writing(self.path, err, kept)
         raise self.failed
 
     def close(self) -> None:

@@ -1,6 +1,8 @@
 """The exception types that user-facing commands turn into one line: bad input (exit status 2) and an
 output that could not be written during the run (exit status 1)."""
 
+from __future__ import annotations
+
 import json
 import stat
 from pathlib import Path
@@ -25,8 +27,13 @@ class OutputError(OSError):
         self.where = where
         self.problem = problem
 
-    def __str__(self) -> str:
-        return f"{self.where}: {self.problem}"
+    @classmethod
+    def writing(cls, path: object, err: OSError, then: str = "") -> OutputError:
+        """``err``, met writing ``path``, as one line ("cannot write (No space left on device)"), with
+        what ``then`` became of the output; an OutputError already is one."""
+        if isinstance(err, OutputError):
+            return err
+        return cls(str(path), f"cannot write ({err.strerror or err})" + (f"; {then}" if then else ""))
 
 
 def read_json(path: Path, what: str) -> Any:

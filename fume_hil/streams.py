@@ -132,11 +132,14 @@ def zenoh_config(listen: list[str] | tuple[str, ...] = (), connect: list[str] | 
 
 
 # The files a zenoh configuration names: read relative to it (zenoh would take the working directory).
-TLS_FILES = ("root_ca_certificate", "listen_certificate", "listen_private_key", "connect_certificate")
-FILE_KEYS = (
-    "transport/auth/usrpwd/dictionary_file",
-    *(f"transport/link/tls/{name}" for name in (*TLS_FILES, "connect_private_key")),
+TLS_FILES = (
+    "root_ca_certificate",
+    "listen_certificate",
+    "listen_private_key",
+    "connect_certificate",
+    "connect_private_key",
 )
+FILE_KEYS = ("transport/auth/usrpwd/dictionary_file", *(f"transport/link/tls/{name}" for name in TLS_FILES))
 
 
 def load_zenoh_config(path: Path) -> Any:
@@ -258,10 +261,6 @@ class StreamPublisher:
             if self._on_output_error is None:
                 raise
             self._on_output_error(err)
-
-    def flush(self) -> None:
-        if self._file is not None:
-            self._to_file(self._file.flush)
 
     def close(self, complete: bool = True) -> None:
         """``complete=False``: the run failed, so the file is removed rather than put in place."""

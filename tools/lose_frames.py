@@ -63,7 +63,7 @@ def lose_frames(log: Path, out: Path, share: float, burst: int = 1, seed: int = 
             writer.stop()
         partial.unlink(missing_ok=True)
         if isinstance(err, OSError):  # a full disk
-            raise OutputError(str(out), f"cannot write ({err.strerror or err})") from None
+            raise OutputError.writing(out, err) from None
         raise
     partial.replace(out)
     return read, kept

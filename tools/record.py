@@ -119,7 +119,7 @@ class _Streams:
                     file = self._files[kind] = AtomicTextFile(self._folder / STREAM_FILES[kind])
                 file.write_line(line)
             except OSError as err:  # an OutputError, or the file could not be created
-                self.failed = _output_error(self._folder / STREAM_FILES[kind], err)
+                self.failed = OutputError.writing(self._folder / STREAM_FILES[kind], err)
                 return
             self.counts[kind] += 1
             self.vehicles.add(parts[1])
@@ -142,12 +142,6 @@ class _Streams:
                     file.close()
                 else:
                     file.keep()
-
-
-def _output_error(path: Path, err: OSError) -> OutputError:
-    if isinstance(err, OutputError):
-        return err
-    return OutputError(str(path), f"cannot write ({err.strerror or err})")
 
 
 def _flush_log(writer: can.io.generic.MessageWriter) -> None:
@@ -250,7 +244,7 @@ def run(args: argparse.Namespace) -> int:
                         flushed_at = time.monotonic()
                         _flush_log(writer)
                 except OSError as err:
-                    raise _output_error(log_path, err) from None
+                    raise OutputError.writing(log_path, err) from None
                 streams.flush()
             complete = True
         finally:
@@ -258,7 +252,7 @@ def run(args: argparse.Namespace) -> int:
                 writer.stop()
             except OSError as err:
                 complete = False
-                raise _output_error(log_path, err) from None
+                raise OutputError.writing(log_path, err) from None
             finally:
                 if complete:
                     partial.replace(log_path)

@@ -302,8 +302,8 @@ class AgentRun:
             return
         if name == "bus/degraded":
             share = 100 * float(extra["missing_share"])  # type: ignore[arg-type]
-            state = f"degraded: {share:.1f} % of scheduled frames missing" if value else "whole again"
-            print(f"bus {state} (estimates flagged)" if value else f"bus {state}", file=sys.stderr)
+            state = f"degraded: {share:.1f} % of scheduled frames missing (estimates flagged)"
+            print(f"bus {state if value else 'whole again'}", file=sys.stderr)
             return
         state = "lost" if value else "heard again"
         print(f"{name} {state} after {extra['silent_s']} s of silence", file=sys.stderr)
